@@ -223,14 +223,22 @@ class SwarmVecEnv(VecEnv):
         self.episode_start_time[worlds] = time.time()
         self.prev_position[worlds] = self.state[worlds, :, 0:3]
 
-    def _observe(self) -> None:
+    def _observe(self, worlds: np.ndarray | None = None) -> None:
+        """Observe every world, or only ``worlds`` (those just reset)."""
         # Observations point at the waypoint each agent flies to next.
         from swarmkit.core.episode import targets_kernel
 
         targets_kernel(
             self.wp_position, self.wp_radius, self.wp_index, self.next_target, self.target_radius
         )
-        self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)
+        if worlds is None:
+            self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)
+            return
+        obs = self.obs[worlds]
+        self.sensor.observe(
+            self.state[worlds], self.next_target[worlds], self.informed[worlds], obs, rng=self.rng
+        )
+        self.obs[worlds] = obs
 
     # -- stepping ----------------------------------------------------------------------
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
@@ -309,7 +317,7 @@ class SwarmVecEnv(VecEnv):
         self._record_done(done_worlds)
         if len(done_worlds):
             self.reset_worlds(done_worlds)
-            self._observe()
+            self._observe(done_worlds)
         dones = np.zeros((W, A), dtype=bool)
         dones[done_worlds] = True
         return (

@@ -79,6 +79,9 @@ class FullState(Sensor):
                 f"rays through the world's ESDF"
             )
         self._columns = np.ascontiguousarray(world.columns, dtype=np.float64)
+        self._grid = ColumnGrid.build(
+            self._columns, world.bounds_lo[:2], world.bounds_hi[:2], self.params.n_columns
+        )
 
     def observe(
         self,
@@ -91,11 +94,17 @@ class FullState(Sensor):
         n_worlds = self._check(state, waypoint, informed, out)
         p = self.params
         noise = self.neighbour_noise(rng, n_worlds, p.neighbour_noise_std)
+        g = self._grid
         _full_state_kernel(
             state,
             waypoint,
             informed,
             self._columns,
+            g.lo,
+            g.cell,
+            g.shape,
+            g.offsets,
+            g.indices,
             p.n_columns,
             p.neighbour_order == "nearest",
             p.pad_distance,
@@ -104,50 +113,184 @@ class FullState(Sensor):
         )
 
 
+@dataclass(frozen=True)
+class ColumnGrid:
+    """Per cell of a 2D grid over the world's bounds, the columns that can be among the
+    ``m`` nearest to any point of the cell (CSR: ``indices[offsets[i]:offsets[i + 1]]``,
+    ascending). Ranking only these gives exactly the brute-force result.
+
+    Why it is exact: for a point x in a cell with centre c and half-diagonal h, every
+    column's surface distance s_j(x) is within h of s_j(c), so the m-th smallest distance
+    at x is at most d_m(c) + h, and a column among the m nearest at x has
+    s_j(c) <= d_m(c) + 2 h. Candidates keep the column order, so ties break by index as
+    in the full scan. Points outside the grid scan every column. ``shape`` (0, 0) means
+    no grid: with m or fewer columns every one is observed anyway.
+    """
+
+    lo: np.ndarray  # (2,) m, the grid's lower xy corner
+    cell: float  # m, side of a square cell
+    shape: tuple[int, int]  # cells along x and y
+    offsets: np.ndarray  # (nx * ny + 1,) int64, cell i = ix * ny + iy
+    indices: np.ndarray  # int64 column indices
+
+    MAX_CELLS_PER_SIDE = 64
+    MIN_CELL = 0.25  # m
+
+    @classmethod
+    def build(cls, columns: np.ndarray, lo: np.ndarray, hi: np.ndarray, m: int) -> ColumnGrid:
+        k = columns.shape[0]
+        lo = np.asarray(lo, dtype=np.float64)
+        extent = np.asarray(hi, dtype=np.float64) - lo
+        if k <= m or m == 0 or np.any(extent <= 0):
+            empty = np.zeros(1, dtype=np.int64)
+            return cls(lo, 1.0, (0, 0), empty, np.zeros(0, dtype=np.int64))
+        cell = max(float(extent.max()) / cls.MAX_CELLS_PER_SIDE, cls.MIN_CELL)
+        nx, ny = (int(n) for n in np.ceil(extent / cell))
+        ix, iy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        centres = lo + (np.stack([ix.ravel(), iy.ravel()], axis=1) + 0.5) * cell
+        half_diagonal = cell * np.sqrt(0.5)
+        offsets = np.zeros(nx * ny + 1, dtype=np.int64)
+        chunks = []
+        rows = max(1, 4_000_000 // k)  # cells per block, bounding the (cells, k) scratch
+        for start in range(0, nx * ny, rows):
+            c = centres[start : start + rows]
+            s = np.hypot(c[:, None, 0] - columns[:, 0], c[:, None, 1] - columns[:, 1])
+            s -= columns[:, 2]
+            d_m = np.partition(s, m - 1, axis=1)[:, m - 1]
+            # The margin absorbs rounding between this and the kernel's arithmetic.
+            keep = s <= (d_m + 2.0 * half_diagonal + 1e-9)[:, None]
+            offsets[start + 1 : start + 1 + len(c)] = keep.sum(axis=1)
+            chunks.append(np.nonzero(keep)[1])
+        np.cumsum(offsets, out=offsets)
+        return cls(lo, cell, (nx, ny), offsets, np.concatenate(chunks).astype(np.int64))
+
+
+WORLDS_PER_BLOCK = 64
+
+
 @nb.njit(cache=True, parallel=True)
-def _full_state_kernel(state, waypoint, informed, columns, m, nearest, pad, noise, out):
+def _full_state_kernel(
+    state,
+    waypoint,
+    informed,
+    columns,
+    grid_lo,
+    cell,
+    grid_shape,
+    offsets,
+    indices,
+    m,
+    nearest,
+    pad,
+    noise,
+    out,
+):
     n_worlds, n_agents = state.shape[0], state.shape[1]
-    k_cols = columns.shape[0]
-    o_nb = 18
-    o_col = 18 + 3 * (n_agents - 1)
-    for w in nb.prange(n_worlds):
+    nx, ny = grid_shape
+    # Worlds go in blocks so the scratch arrays are allocated once per block.
+    n_blocks = (n_worlds + WORLDS_PER_BLOCK - 1) // WORLDS_PER_BLOCK
+    for b in nb.prange(n_blocks):
         rel = np.empty((n_agents, 3))
         dist = np.empty(n_agents)
         order = np.empty(n_agents, dtype=np.int64)
         best_d = np.empty(m)
         best_c = np.empty(m, dtype=np.int64)
-        for a in range(n_agents):
-            o = out[w, a]
-            px, py = state[w, a, 0], state[w, a, 1]
-            for d in range(6):
-                o[d] = state[w, a, d]
-            qw, qx, qy, qz = state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9]
-            write_rotation(qw, qx, qy, qz, o, 6)
-            write_waypoint(state, waypoint, informed, w, a, o, 15)
-            write_neighbours(state, w, a, noise, nearest, rel, dist, order, o, o_nb)
-            # The m nearest columns by surface distance, kept sorted by insertion.
-            filled = 0
-            for c in range(k_cols):
-                dx = columns[c, 0] - px
-                dy = columns[c, 1] - py
-                s = np.sqrt(dx * dx + dy * dy) - columns[c, 2]
-                if filled == m and (m == 0 or s >= best_d[m - 1]):
-                    continue
-                k = filled if filled < m else m - 1
-                while k > 0 and best_d[k - 1] > s:
-                    best_d[k] = best_d[k - 1]
-                    best_c[k] = best_c[k - 1]
-                    k -= 1
-                best_d[k] = s
-                best_c[k] = c
-                if filled < m:
-                    filled += 1
-            for k in range(filled):
-                c = best_c[k]
-                o[o_col + 2 * k] = columns[c, 0] - px
-                o[o_col + 2 * k + 1] = columns[c, 1] - py
+        for w in range(b * WORLDS_PER_BLOCK, min(n_worlds, (b + 1) * WORLDS_PER_BLOCK)):
+            _observe_world(
+                state,
+                waypoint,
+                informed,
+                columns,
+                grid_lo,
+                cell,
+                nx,
+                ny,
+                offsets,
+                indices,
+                m,
+                nearest,
+                pad,
+                noise,
+                out,
+                w,
+                rel,
+                dist,
+                order,
+                best_d,
+                best_c,
+            )
+
+
+@nb.njit(cache=True, inline="always")
+def _observe_world(
+    state,
+    waypoint,
+    informed,
+    columns,
+    grid_lo,
+    cell,
+    nx,
+    ny,
+    offsets,
+    indices,
+    m,
+    nearest,
+    pad,
+    noise,
+    out,
+    w,
+    rel,
+    dist,
+    order,
+    best_d,
+    best_c,
+):
+    """One world's observations (``_full_state_kernel`` owns the scratch arrays)."""
+    n_agents = state.shape[1]
+    k_cols = columns.shape[0]
+    o_nb = 18
+    o_col = 18 + 3 * (n_agents - 1)
+    for a in range(n_agents):
+        o = out[w, a]
+        px, py = state[w, a, 0], state[w, a, 1]
+        for d in range(6):
+            o[d] = state[w, a, d]
+        qw, qx, qy, qz = state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9]
+        write_rotation(qw, qx, qy, qz, o, 6)
+        write_waypoint(state, waypoint, informed, w, a, o, 15)
+        write_neighbours(state, w, a, noise, nearest, rel, dist, order, o, o_nb)
+        # The m nearest columns by surface distance, kept sorted by insertion.
+        filled = 0
+        fx = (px - grid_lo[0]) / cell
+        fy = (py - grid_lo[1]) / cell
+        in_grid = 0.0 <= fx < nx and 0.0 <= fy < ny
+        if in_grid:
+            g = int(fx) * ny + int(fy)
+            first, last = offsets[g], offsets[g + 1]
+        else:
+            first, last = 0, k_cols
+        for i in range(first, last):
+            c = indices[i] if in_grid else i
+            dx = columns[c, 0] - px
+            dy = columns[c, 1] - py
+            s = np.sqrt(dx * dx + dy * dy) - columns[c, 2]
+            if filled == m and (m == 0 or s >= best_d[m - 1]):
+                continue
+            k = filled if filled < m else m - 1
+            while k > 0 and best_d[k - 1] > s:
+                best_d[k] = best_d[k - 1]
+                best_c[k] = best_c[k - 1]
+                k -= 1
+            best_d[k] = s
+            best_c[k] = c
             if filled < m:
-                yaw = yaw_of(qw, qx, qy, qz)
-                for k in range(filled, m):
-                    o[o_col + 2 * k] = pad * np.cos(yaw)
-                    o[o_col + 2 * k + 1] = pad * np.sin(yaw)
+                filled += 1
+        for k in range(filled):
+            c = best_c[k]
+            o[o_col + 2 * k] = columns[c, 0] - px
+            o[o_col + 2 * k + 1] = columns[c, 1] - py
+        if filled < m:
+            yaw = yaw_of(qw, qx, qy, qz)
+            for k in range(filled, m):
+                o[o_col + 2 * k] = pad * np.cos(yaw)
+                o[o_col + 2 * k + 1] = pad * np.sin(yaw)

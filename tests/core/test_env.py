@@ -87,6 +87,25 @@ def test_one_world_ends_and_the_others_are_untouched():
     assert env.reason[1] == BOUNDS and env.reason[0] == RUNNING
 
 
+@pytest.mark.parametrize("sensor", ["full_state", "lidar"])
+def test_after_a_reset_every_observation_matches_a_fresh_one(sensor):
+    """Only reset worlds are observed again; the batch equals observing every world."""
+    overrides = [f"sensor={sensor}", "world=random_columns", "env.n_worlds=6", "env.n_agents=3"]
+    if sensor == "lidar":
+        overrides.append("reward.obstacle_avoidance.variant=lidar")
+    env = swarmkit.make_env([*overrides, "seed=5"])
+    env.reset()
+    rng = np.random.default_rng(0)
+    resets = 0
+    for _ in range(60):
+        obs, _, dones, _ = env.step(rng.uniform(-1, 1, (env.num_envs, 4)))
+        resets += int(dones.any())
+        fresh = np.zeros_like(env.obs)
+        env.sensor.observe(env.state, env.next_target, env.informed, fresh)
+        np.testing.assert_array_equal(obs, fresh.reshape(env.num_envs, -1))
+    assert resets >= 5  # random actions crash often enough to exercise the resets
+
+
 def test_same_seed_same_actions_give_identical_trajectories():
     overrides = ["env.n_worlds=4", "env.start_jitter=0.05", "env.max_steps=60", "seed=11"]
     a, b = swarmkit.make_env(overrides), swarmkit.make_env(overrides)

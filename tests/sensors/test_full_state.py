@@ -277,3 +277,47 @@ def test_config_yaml_lists_every_param_with_its_default():
     cfg = yaml.safe_load((conf_dir() / "sensor" / "full_state.yaml").read_text())
     assert cfg.pop("name") == "full_state"
     assert cfg == vars(FullState.Params())
+
+
+@pytest.mark.parametrize("m", [1, 5, 12])
+def test_candidate_grid_gives_the_full_scan_ranking(m):
+    """The per-cell candidate lists rank exactly as the scan of every column does.
+
+    300 columns of radius 0.05 to 0.6 m in 11 x 12 m; agents uniform over the bounds and
+    2 m beyond (where every column is scanned), plus agents exactly on cell corners.
+    """
+    rng = np.random.default_rng(7)
+    k = 300
+    cols = np.column_stack(
+        [
+            rng.uniform(-3.0, 8.0, k),
+            rng.uniform(-5.0, 7.0, k),
+            rng.uniform(0.05, 0.6, k),
+            np.full(k, -1.0),
+            np.full(k, 4.0),
+        ]
+    )
+    world = column_world(cols)
+    sensor = SENSORS.build("full_state", {"n_columns": m}, "sensor", world=world, n_agents=1)
+    grid = sensor._grid
+    assert grid.cell == 0.25 and grid.shape == (44, 48)  # the smallest cell: 11 x 12 m
+    candidates = np.diff(grid.offsets)
+    assert m <= candidates.min() and candidates.max() < k
+    n = 4000
+    p = rng.uniform([-5.0, -7.0], [10.0, 9.0], (n, 2))
+    corners = grid.lo + grid.cell * rng.integers(0, 49, (500, 2))
+    p = np.vstack([p, corners])
+    state = np.zeros((len(p), 1, 13))
+    state[:, 0, :2] = p
+    state[:, 0, 2] = 1.5
+    state[:, 0, 6] = 1.0
+    waypoint = np.zeros((len(p), 1, 3))
+    obs = observe(sensor, state, waypoint, np.ones((len(p), 1), dtype=bool))
+    got = obs[:, 0, sensor.layout["columns"]]
+    want = np.array([nearest_columns_reference(cols, q, m) for q in p], dtype=np.float32)
+    np.testing.assert_array_equal(got, want)
+
+
+def test_no_grid_when_every_column_is_observed(world):
+    sensor = SENSORS.build("full_state", {"n_columns": 7}, "sensor", world=world, n_agents=1)
+    assert sensor._grid.shape == (0, 0)  # 7 columns, all observed: nothing to cull
