@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from swarmkit.core.errors import ConfigError
@@ -41,22 +42,36 @@ class RewardManager:
             self.names.append(str(name))
             self.weights.append(float(weight))
             self.terms.append(term)
+        self._weights = np.array(self.weights, dtype=np.float64)
         self._values: np.ndarray | None = None
-        self._scratch: np.ndarray | None = None
 
     def compute(self, ctx: Any, out: np.ndarray) -> None:
         """Write the weighted sum of all terms into ``out`` (W, A)."""
         if self._values is None or self._values.shape[1:] != out.shape:
             self._values = np.zeros((len(self.terms), *out.shape))
-            self._scratch = np.zeros(out.shape)
-        out[:] = 0.0
-        for i, (term, weight) in enumerate(zip(self.terms, self.weights)):
-            term.compute(ctx, self._scratch)
-            np.multiply(self._scratch, weight, out=self._values[i])
-            out += self._values[i]
+        for term, values in zip(self.terms, self._values):
+            term.compute(ctx, values)
+        _weigh_and_sum(self._values, self._weights, out)
 
     def last_terms(self) -> dict[str, np.ndarray]:
         """The weighted value of each term in the last step, (W, A) arrays."""
         if self._values is None:
             return {}
         return {n: self._values[i] for i, n in enumerate(self.names)}
+
+
+@nb.njit(cache=True, parallel=True)
+def _weigh_and_sum(values, weights, out):
+    """``values[i] *= weights[i]`` for every term, and ``out`` = their sum, in one pass.
+
+    Terms are added in their configured order, as a running sum would.
+    """
+    n_worlds, n_agents = out.shape
+    for w in nb.prange(n_worlds):
+        for a in range(n_agents):
+            total = 0.0
+            for i in range(weights.shape[0]):
+                v = values[i, w, a] * weights[i]
+                values[i, w, a] = v
+                total += v
+            out[w, a] = total
