@@ -459,34 +459,41 @@ def per_agent_arrays(env: Any) -> dict[str, int]:
 
 
 def bench_memory(overrides: Sequence[str], report: Report) -> None:
+    """Bytes per agent for each sensor; with checkpoint resets, also with shared buffers."""
     from swarmkit.core.env import SwarmVecEnv
 
     for sensor in SENSORS:
-        try:
-            cfg = sim_config(sensor, 4096, overrides)
-        except ConfigError as exc:
-            if not overrides:
-                raise
-            report.memory.append({"sensor": sensor, "skipped": str(exc)})
-            continue
-        env = SwarmVecEnv(cfg)
-        # One observation fills the sensor's lazily sized buffers.
-        env.step_arrays(np.zeros((env.num_envs, env.action_space.shape[0])))
-        arrays = per_agent_arrays(env)
-        total = sum(arrays.values())
-        grid = env.world.esdf.values.nbytes
-        report.memory.append(
-            {
-                "sensor": sensor,
-                "reset": env.reset_strategy.plugin_name,
-                "agents": env.num_envs,
-                "bytes_per_agent": total / env.num_envs,
-                "by_array": {
-                    k: v / env.num_envs for k, v in sorted(arrays.items(), key=lambda kv: -kv[1])
-                },
-                "world_grid_bytes": grid,
-            }
-        )
+        variants: list[tuple[str, list[str]]] = [("", [])]
+        while variants:
+            label, extra = variants.pop(0)
+            try:
+                cfg = sim_config(sensor, 4096, [*overrides, *extra])
+            except ConfigError as exc:
+                if not overrides:
+                    raise
+                report.memory.append({"sensor": sensor, "skipped": str(exc)})
+                break
+            env = SwarmVecEnv(cfg)
+            reset = env.reset_strategy.plugin_name
+            if reset == "checkpoint" and not label and not cfg["reset"].get("shared", False):
+                variants.append(("shared", ["reset.shared=true"]))
+            # One observation fills the sensor's lazily sized buffers.
+            env.step_arrays(np.zeros((env.num_envs, env.action_space.shape[0])))
+            arrays = per_agent_arrays(env)
+            total = sum(arrays.values())
+            report.memory.append(
+                {
+                    "sensor": sensor,
+                    "reset": reset + (f", {label}" if label else ""),
+                    "agents": env.num_envs,
+                    "bytes_per_agent": total / env.num_envs,
+                    "by_array": {
+                        k: v / env.num_envs
+                        for k, v in sorted(arrays.items(), key=lambda kv: -kv[1])
+                    },
+                    "world_grid_bytes": env.world.esdf.values.nbytes,
+                }
+            )
 
 
 # -- machine -------------------------------------------------------------------------
@@ -567,7 +574,8 @@ def evaluate_targets(report: Report) -> None:
     entries.append((TARGET_ENV_SHARE, ppo[0]["env_share"] if ppo else None, ""))
     for m in report.memory:
         if "skipped" not in m:
-            entries.append((TARGET_MEMORY, m["bytes_per_agent"], f"sensor={m['sensor']}"))
+            note = f"sensor={m['sensor']}, reset={m['reset']}"
+            entries.append((TARGET_MEMORY, m["bytes_per_agent"], note))
     report.targets = [
         {
             "target": t.label + (f" [{note}]" if note else ""),
@@ -677,7 +685,9 @@ def print_report(report: Report) -> None:
             continue
         top = ", ".join(f"{k} {v:.0f}" for k, v in list(r["by_array"].items())[:3])
         table.add_row(
-            escape(f"memory per agent [B], sensor={r['sensor']}"), f"{r['bytes_per_agent']:.0f}", ""
+            escape(f"memory per agent [B], sensor={r['sensor']}, reset={r['reset']}"),
+            f"{r['bytes_per_agent']:.0f}",
+            "",
         )
         table.add_row(escape(f"  largest: {top}"), "", "")
     console.print(table)

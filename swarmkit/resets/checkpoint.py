@@ -21,11 +21,21 @@ from swarmkit.resets.base import ResetStrategy
 
 @RESETS.register("checkpoint")
 class Checkpoint(ResetStrategy):
+    """Checkpoint resets, with one buffer per world (the default) or one for all worlds.
+
+    Every world of an env flies the same map and track, so with ``shared`` a checkpoint
+    saved in one world can restart any other: the buffers then take ``capacity``
+    swarm states per waypoint for the whole env instead of per world, which removes
+    their memory per agent (``capacity x waypoints x state`` bytes per agent otherwise).
+    Restores are exact either way: the full dynamics state and waypoint progress.
+    """
+
     @dataclass
     class Params:
         p_save: float = 0.2  # probability of storing the swarm state at a waypoint pass
         p_reset: float = 0.5  # probability that a reset restores a stored checkpoint
-        capacity: int = 8  # checkpoints kept per waypoint and world
+        capacity: int = 8  # checkpoints kept per waypoint (per world unless shared)
+        shared: bool = False  # one buffer per waypoint for every world instead of per world
 
         def __post_init__(self) -> None:
             require(0 <= self.p_save <= 1, "p_save", self.p_save, "must lie in [0, 1]")
@@ -34,11 +44,16 @@ class Checkpoint(ResetStrategy):
 
     def __init__(self, params: Params, env) -> None:
         super().__init__(params, env)
-        W, A, K, C = env.n_worlds, env.n_agents, env.n_waypoints, params.capacity
-        self.state = np.zeros((W, K, C, A, env.state.shape[-1]))
-        self.wp_index = np.zeros((W, K, C, A), dtype=np.int64)
-        self.count = np.zeros((W, K), dtype=np.int64)
-        self.next_slot = np.zeros((W, K), dtype=np.int64)
+        A, K, C = env.n_agents, env.n_waypoints, params.capacity
+        G = 1 if params.shared else env.n_worlds  # buffer groups
+        self.state = np.zeros((G, K, C, A, env.state.shape[-1]))
+        self.wp_index = np.zeros((G, K, C, A), dtype=np.int32)
+        self.count = np.zeros((G, K), dtype=np.int64)
+        self.next_slot = np.zeros((G, K), dtype=np.int64)
+
+    def group(self, worlds: np.ndarray) -> np.ndarray:
+        """The buffer group of each world: itself, or 0 when the buffers are shared."""
+        return np.zeros_like(worlds) if self.params.shared else worlds
 
     def clear(self) -> None:
         self.count[:] = 0
@@ -53,26 +68,42 @@ class Checkpoint(ResetStrategy):
         if len(worlds) == 0:
             return
         env = self.env
+        C = self.params.capacity
         # The waypoint just passed; if several agents passed different ones, the furthest.
         k = np.where(passed[worlds], env.wp_index[worlds] - 1, -1).max(axis=1)
-        slot = self.next_slot[worlds, k]
-        self.state[worlds, k, slot] = env.state[worlds]
-        self.wp_index[worlds, k, slot] = env.wp_index[worlds]
-        self.next_slot[worlds, k] = (slot + 1) % self.params.capacity
-        self.count[worlds, k] = np.minimum(self.count[worlds, k] + 1, self.params.capacity)
+        g = self.group(worlds)
+        # Several worlds can save into one shared buffer in the same step: they take
+        # consecutive slots in world order, as if saved one after another, and only the
+        # last `capacity` of them are kept.
+        key = g * self.count.shape[1] + k
+        order = np.argsort(key, kind="stable")
+        keys, first, n_saved = np.unique(key[order], return_index=True, return_counts=True)
+        rank = np.empty(len(worlds), dtype=np.int64)
+        rank[order] = np.arange(len(worlds)) - np.repeat(first, n_saved)
+        n_of = np.empty(len(worlds), dtype=np.int64)
+        n_of[order] = np.repeat(n_saved, n_saved)
+        keep = rank >= n_of - C
+        worlds, k, g, rank = worlds[keep], k[keep], g[keep], rank[keep]
+        slot = (self.next_slot[g, k] + rank) % C
+        self.state[g, k, slot] = env.state[worlds]
+        self.wp_index[g, k, slot] = env.wp_index[worlds]
+        gk = np.divmod(keys, self.count.shape[1])
+        self.next_slot[gk] = (self.next_slot[gk] + n_saved) % C
+        self.count[gk] = np.minimum(self.count[gk] + n_saved, C)
 
     def reset(self, worlds: np.ndarray) -> None:
         env = self.env
         env.start_swarms(worlds)
-        stored = self.count[worlds] > 0
+        stored = self.count[self.group(worlds)] > 0
         use = stored.any(axis=1) & (env.rng.random(len(worlds)) < self.params.p_reset)
         chosen = worlds[use]
         if len(chosen) == 0:
             return
+        g = self.group(chosen)
         # A waypoint uniformly among those holding checkpoints, then one of its entries.
         mask = stored[use]
         pick = env.rng.random(len(chosen)) * mask.sum(axis=1)
         k = np.argmax(np.cumsum(mask, axis=1) > pick[:, None], axis=1)
-        entry = (env.rng.random(len(chosen)) * self.count[chosen, k]).astype(np.int64)
-        env.state[chosen] = self.state[chosen, k, entry]
-        env.wp_index[chosen] = self.wp_index[chosen, k, entry]
+        entry = (env.rng.random(len(chosen)) * self.count[g, k]).astype(np.int64)
+        env.state[chosen] = self.state[g, k, entry]
+        env.wp_index[chosen] = self.wp_index[g, k, entry]

@@ -88,6 +88,17 @@ def test_memory_counts_state_once_and_skips_the_world():
     assert np.all(np.array(list(arrays.values())) > 0)
 
 
+def test_shared_checkpoints_take_no_memory_per_agent():
+    per_world = per_agent_arrays(make_env(["env.n_worlds=8", "reset=checkpoint"]))
+    shared = per_agent_arrays(make_env(["env.n_worlds=8", "reset=checkpoint", "reset.shared=true"]))
+    # 8 worlds x 1 waypoint x 8 checkpoints x 4 agents, each 23 doubles and one int32.
+    assert per_world["reset.state"] == 8 * 1 * 8 * 4 * 23 * 8
+    assert per_world["reset.wp_index"] == 8 * 1 * 8 * 4 * 4
+    buffers = {"reset.state", "reset.wp_index", "reset.count", "reset.next_slot"}
+    assert buffers <= set(per_world) and not buffers & set(shared)
+    assert set(per_world) - set(shared) == buffers
+
+
 def test_args_split_flags_out_and_overrides(tmp_path):
     quick, out, overrides = parse_args(["--quick", f"out={tmp_path}", "world.seed=3"])
     assert quick and out == Path(tmp_path) / "bench.json" and overrides == ["world.seed=3"]

@@ -105,3 +105,40 @@ def test_random_along_track_starts_on_the_polyline():
         assert -1e-9 <= u <= 1 + 1e-9
         assert np.linalg.norm(a + u * (b - a) - centre) < 1e-6
     assert len(set(env.wp_index[:, 0].tolist())) > 1
+
+
+def test_shared_buffer_takes_saves_from_every_world_in_order():
+    env = swarmkit.make_env(
+        [*BASE, "env.n_worlds=5", "env.n_agents=2", "reset=checkpoint"]
+        + ["reset.p_save=1.0", "reset.capacity=3", "reset.shared=true"]
+    )
+    cp = env.reset_strategy
+    assert cp.state.shape[0] == 1 and cp.count.shape == (1, env.n_waypoints)
+    env.state[:, :, 0] = np.arange(5.0)[:, None]  # world w's swarm is at x = w
+    env.wp_index[:, 0] = 1
+    passed = np.zeros((5, 2), dtype=bool)
+    passed[[0, 2, 3, 4], 0] = True  # four worlds pass waypoint 0 in the same step
+    env.reset_strategy.after_step(passed, np.full(5, RUNNING, dtype=np.int8))
+    # Slots are taken in world order; the first of four saves is replaced by the fourth.
+    assert cp.count.tolist() == [[3, 0]]  # track 3: two waypoints
+    assert cp.state[0, 0, :, 0, 0].tolist() == [4.0, 2.0, 3.0]
+    assert cp.next_slot[0, 0] == 1
+    env.state[1, :, 0] = 9.0
+    pass_waypoint(env, 1, 0, 1)
+    assert cp.state[0, 0, :, 0, 0].tolist() == [4.0, 9.0, 3.0]
+
+
+def test_shared_checkpoint_restores_another_world_exactly():
+    env = swarmkit.make_env(
+        [*BASE, "env.n_worlds=3", "env.n_agents=2", "reset=checkpoint"]
+        + ["reset.p_save=1.0", "reset.p_reset=1.0", "reset.shared=true"]
+    )
+    for _ in range(20):
+        env.step(np.tile(env.dynamics.hover_action(), (env.num_envs, 1)))
+    env.state[2, :, 0:3] += np.array([4.0, 0.5, 0.2])
+    env.wp_index[2] = [1, 0]
+    saved_state = env.state[2].copy()
+    pass_waypoint(env, 2, 0, 1)
+    env.reset_worlds(np.array([0]))  # world 0 restarts from world 2's checkpoint
+    np.testing.assert_array_equal(env.state[0], saved_state)
+    assert env.wp_index[0].tolist() == [1, 0]
