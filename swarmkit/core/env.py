@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba as nb
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
@@ -165,6 +166,7 @@ class SwarmVecEnv(VecEnv):
         act_space = spaces.Box(-1.0, 1.0, (self.dynamics.action_dim,), np.float32)
         super().__init__(W * A, obs_space, act_space)
         self._actions: np.ndarray | None = None
+        self._clipped: np.ndarray | None = None
         self._record_done(np.zeros(0, dtype=np.int64))
         self.reset_worlds(np.arange(W))
         self._observe()
@@ -244,25 +246,30 @@ class SwarmVecEnv(VecEnv):
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
         """Actions as a contiguous (W, A, action_dim) float64 array in [-1, 1].
 
+        The array is the env's own buffer, overwritten by the next call.
+
         Values outside [-1, 1] are clipped (SB3's PPO samples unbounded Gaussians and
         clips the same way); NaN or infinite values are refused, naming the agent.
         """
-        a = np.asarray(actions, dtype=np.float64)
+        a = np.asarray(actions)
+        if a.dtype != np.float32 and a.dtype != np.float64:
+            a = a.astype(np.float64)
         ad = self.dynamics.action_dim
         if a.size != self.num_envs * ad:
             raise ValueError(
                 f"actions have shape {a.shape}; expected ({self.num_envs}, {ad}) "
                 f"for {self.n_worlds} worlds x {self.n_agents} agents"
             )
-        a = a.reshape(self.n_worlds, self.n_agents, ad)
-        if not np.isfinite(a).all():
-            i = int(np.flatnonzero(~np.isfinite(a).all(axis=-1).ravel())[0])
+        if self._clipped is None:
+            self._clipped = np.empty((self.n_worlds, self.n_agents, ad))
+        bad = _clip_actions(a.reshape(-1, ad), self._clipped.reshape(-1, ad))
+        if bad >= 0:
             raise ValueError(
-                f"action of agent {i} (world {i // self.n_agents}, agent {i % self.n_agents}) "
-                f"is {a.reshape(-1, ad)[i].tolist()}; actions must be finite "
-                f"(values outside [-1, 1] are clipped)"
+                f"action of agent {bad} (world {bad // self.n_agents}, agent "
+                f"{bad % self.n_agents}) is {a.reshape(-1, ad)[bad].tolist()}; actions must "
+                f"be finite (values outside [-1, 1] are clipped)"
             )
-        return np.ascontiguousarray(np.clip(a, -1.0, 1.0))
+        return self._clipped
 
     def step_arrays(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One step of every world without building SB3's ``infos``.
@@ -428,3 +435,18 @@ def make_env(overrides: Sequence[str] = (), **kwargs: Any) -> SwarmVecEnv:
 
     cfg = compose(list(overrides))
     return SwarmVecEnv(cfg, **kwargs)
+
+
+@nb.njit(cache=True)
+def _clip_actions(actions, out):
+    """Copy ``actions`` (n, d) into ``out`` as float64 clipped to [-1, 1], in one pass.
+
+    Returns the first row holding NaN or inf, or -1 when every value is finite.
+    """
+    for i in range(actions.shape[0]):
+        for j in range(actions.shape[1]):
+            v = float(actions[i, j])
+            if not np.isfinite(v):
+                return i
+            out[i, j] = min(max(v, -1.0), 1.0)
+    return -1
