@@ -618,6 +618,8 @@ def recording_config(cfg: Mapping[str, Any], n_worlds: int = 1) -> dict:
     plain = dict(cfg)
     plain["env"] = {**plain.get("env", {}), "n_worlds": int(n_worlds)}
     plain["reset"] = {"name": "start"}  # every recorded episode starts at the track's start
+    if "full_scan" in plain.get("sensor", {}):  # draw every ray at its true range
+        plain["sensor"] = {**plain["sensor"], "full_scan": True}
     return plain
 
 

@@ -47,9 +47,11 @@ class Lidar(Sensor):
     Trilinear interpolation overestimates the distance to a convex obstacle between grid
     nodes (by up to ~1 cm for 0.2 m columns on a 0.1 m grid), which lengthens the ranges;
     ``surface_offset`` takes a slightly positive ESDF level as the surface to centre
-    that error on zero. With ``full_scan`` false a ray stops as soon as it cannot beat
-    its sector's closest return: the observation, ``sector_ranges`` and
-    ``sector_points`` are unchanged, but ``scan`` then holds lower bounds for such rays.
+    that error on zero. With ``full_scan`` false (the default) a ray stops as soon as it
+    cannot beat its sector's closest return: the observation, ``sector_ranges`` and
+    ``sector_points`` are those of a full scan, but ``scan`` then holds lower bounds for
+    such rays. Recorded flights turn ``full_scan`` on to draw every ray, and range noise
+    needs every true range, so with ``range_noise_std`` > 0 every ray is traced.
     """
 
     @dataclass
@@ -60,7 +62,7 @@ class Lidar(Sensor):
         hit_epsilon: float = 0.005  # m, clearance at which a ray counts as hitting
         surface_offset: float = 0.003  # m, ESDF level taken as the surface (class notes)
         max_steps: int = 96  # count, sphere-tracing steps per ray before giving up
-        full_scan: bool = True  # -, trace every ray; false: only as far as the sectors need
+        full_scan: bool = False  # -, trace every ray; false: only as far as the sectors need
         neighbour_order: Literal["nearest", "index"] = "nearest"  # -, order of the others
         range_noise_std: float = 0.0  # m, std of Gaussian noise on each return
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
@@ -88,12 +90,6 @@ class Lidar(Sensor):
                 "must be within +-0.1 m",
             )
             require(self.max_steps >= 1, "max_steps", self.max_steps, "must be >= 1")
-            require(
-                self.full_scan or self.range_noise_std == 0.0,
-                "full_scan",
-                self.full_scan,
-                "must be true when range_noise_std > 0",
-            )
             require(
                 self.neighbour_order in ("nearest", "index"),
                 "neighbour_order",
@@ -157,6 +153,7 @@ class Lidar(Sensor):
                 0.0, p.range_noise_std, size=(n_worlds, self.n_agents, p.n_rays)
             )
         nb_noise = self.neighbour_noise(rng, n_worlds, p.neighbour_noise_std)
+        full = p.full_scan or p.range_noise_std > 0.0  # noise applies to every true range
         esdf = self.world.esdf
         grid = _ray_grid(esdf.values)
         # A one-layer grid takes the SIMD tracer, in a kernel of its own.
@@ -177,7 +174,7 @@ class Lidar(Sensor):
                 p.surface_offset,
                 p.hit_epsilon,
                 p.max_steps,
-                p.full_scan,
+                full,
                 self.scan,
             )
         _lidar_kernel(
@@ -195,7 +192,7 @@ class Lidar(Sensor):
             p.surface_offset,
             p.hit_epsilon,
             p.max_steps,
-            p.full_scan,
+            full,
             traced,
             p.neighbour_order == "nearest",
             range_noise,

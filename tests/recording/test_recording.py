@@ -393,3 +393,13 @@ def test_success_is_an_event(tmp_path):
     events = Contents(tmp_path / "one.rrd").events()
     assert events[-1][0] == flights[0].length
     assert events[-1][1].startswith("success: every agent passed every waypoint in")
+
+
+def test_recorded_flights_trace_every_ray():
+    plain = {"env": {"n_worlds": 64}, "sensor": {"name": "lidar", "full_scan": False}}
+    cfg = recording_config(plain, n_worlds=2)
+    assert cfg["sensor"] == {"name": "lidar", "full_scan": True}
+    assert cfg["env"]["n_worlds"] == 2 and cfg["reset"] == {"name": "start"}
+    assert plain["sensor"]["full_scan"] is False  # the training config is left alone
+    full_state = recording_config({"sensor": {"name": "full_state"}})
+    assert full_state["sensor"] == {"name": "full_state"}

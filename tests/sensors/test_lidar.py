@@ -12,6 +12,7 @@ from swarmkit.worlds.base import Esdf, Track, Waypoint, World, column_sdf
 
 SPACING = 0.1  # m
 TOL = 0.02  # m, accuracy target of the ranges
+FULL = {"full_scan": True}  # trace every ray to its return, so `scan` holds true ranges
 
 
 def column_world(columns, lo=(-11.0, -11.0, 0.0), hi=(11.0, 11.0, 3.0)) -> World:
@@ -115,7 +116,7 @@ def capped_forest() -> World:
 
 def test_known_ray_hits_known_column(one_column):
     # Agent at the origin facing +x, column at x = 3 of radius 0.2: the hit is at 2.8 m.
-    sensor = SENSORS.build("lidar", {}, "sensor", world=one_column, n_agents=1)
+    sensor = SENSORS.build("lidar", FULL, "sensor", world=one_column, n_agents=1)
     state = make_state([[[0.0, 0.0, 1.5]]], 0.0)
     obs = observe(sensor, state)
     assert sensor.scan[0, 0, 0] == pytest.approx(2.8, abs=TOL)
@@ -140,7 +141,7 @@ def test_known_ray_hits_known_column(one_column):
 def test_yaw_moves_the_hit_to_its_sector(one_column, yaw_deg, ray, sector):
     # The column sits at world heading 0; relative to the body it is at -yaw, which is
     # ray (-yaw / 6 deg) mod 60 and sector ray // 10.
-    sensor = SENSORS.build("lidar", {}, "sensor", world=one_column, n_agents=1)
+    sensor = SENSORS.build("lidar", FULL, "sensor", world=one_column, n_agents=1)
     observe(sensor, make_state([[[0.0, 0.0, 1.5]]], np.radians(yaw_deg)))
     scan = sensor.scan[0, 0]
     assert int(np.argmin(scan)) == ray
@@ -201,7 +202,9 @@ def test_rays_are_horizontal_at_the_agent_height():
 
 def test_no_hit_returns_max_range(one_column):
     # From (0, 5) the column at (3, 0) is 5.8 m away: beyond a 4 m range, every ray misses.
-    sensor = SENSORS.build("lidar", {"max_range": 4.0}, "sensor", world=one_column, n_agents=1)
+    sensor = SENSORS.build(
+        "lidar", {**FULL, "max_range": 4.0}, "sensor", world=one_column, n_agents=1
+    )
     obs = observe(sensor, make_state([[[0.0, 5.0, 1.5]]], 0.3))
     assert np.all(sensor.scan == 4.0)
     assert np.all(sensor.sector_ranges == 4.0)
@@ -255,7 +258,7 @@ def test_full_scan_off_keeps_the_observation(forest):
     p = rng.uniform([-8.0, -8.0, 1.0], [8.0, 8.0, 2.0], size=(200, 3))
     p = p[forest.sdf(p) > 0.3][:32].reshape(8, 4, 3)
     state = make_state(p, rng.uniform(-np.pi, np.pi, (8, 4)))
-    full = SENSORS.build("lidar", {}, "sensor", world=forest, n_agents=4)
+    full = SENSORS.build("lidar", FULL, "sensor", world=forest, n_agents=4)
     fast = SENSORS.build("lidar", {"full_scan": False}, "sensor", world=forest, n_agents=4)
     np.testing.assert_array_equal(observe(full, state), observe(fast, state))
     np.testing.assert_array_equal(full.sector_points, fast.sector_points)
@@ -331,20 +334,12 @@ def test_bad_params_name_the_key(one_column):
         SENSORS.build(
             "lidar", {"neighbour_order": "random"}, "sensor", world=one_column, n_agents=4
         )
-    with pytest.raises(ConfigError, match=r"sensor\.full_scan"):
-        SENSORS.build(
-            "lidar",
-            {"full_scan": False, "range_noise_std": 0.01},
-            "sensor",
-            world=one_column,
-            n_agents=4,
-        )
 
 
 def test_noise_is_off_by_default_and_reproducible(one_column):
     p = np.array([[[0.0, 0.0, 1.5], [0.0, 1.0, 1.5], [-1.5, -1.5, 1.5]]])  # 1, 2.1, 2.9 m apart
     state = make_state(p, 0.0)
-    clean = SENSORS.build("lidar", {}, "sensor", world=one_column, n_agents=3)
+    clean = SENSORS.build("lidar", FULL, "sensor", world=one_column, n_agents=3)
     rng = np.random.default_rng(5)
     before = rng.bit_generator.state
     base = observe(clean, state, rng=rng)
@@ -373,6 +368,17 @@ def test_noise_is_off_by_default_and_reproducible(one_column):
     nb = noisy.layout["neighbours"]
     diff = (a[..., nb] - base[..., nb]).astype(np.float64)
     assert 0.0 < np.abs(diff).max() < 0.6
+    # Range noise needs every true range, so it traces every ray even without full_scan.
+    assert noisy.params.full_scan is False
+    traced = SENSORS.build(
+        "lidar",
+        {**FULL, "range_noise_std": 0.05, "neighbour_noise_std": 0.1},
+        "sensor",
+        world=one_column,
+        n_agents=3,
+    )
+    np.testing.assert_array_equal(observe(traced, state, rng=np.random.default_rng(7)), a)
+    np.testing.assert_array_equal(traced.scan, scan_a)
 
 
 def test_config_yaml_lists_every_param_with_its_default():
