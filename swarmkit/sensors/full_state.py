@@ -186,7 +186,8 @@ def _full_state_kernel(
     out,
 ):
     n_worlds, n_agents = state.shape[0], state.shape[1]
-    nx, ny = grid_shape
+    o_nb = 18
+    o_col = 18 + 3 * (n_agents - 1)
     # Worlds go in blocks so the scratch arrays are allocated once per block.
     n_blocks = (n_worlds + WORLDS_PER_BLOCK - 1) // WORLDS_PER_BLOCK
     for b in nb.prange(n_blocks):
@@ -196,101 +197,65 @@ def _full_state_kernel(
         best_d = np.empty(m)
         best_c = np.empty(m, dtype=np.int64)
         for w in range(b * WORLDS_PER_BLOCK, min(n_worlds, (b + 1) * WORLDS_PER_BLOCK)):
-            _observe_world(
-                state,
-                waypoint,
-                informed,
-                columns,
-                grid_lo,
-                cell,
-                nx,
-                ny,
-                offsets,
-                indices,
-                m,
-                nearest,
-                pad,
-                noise,
-                out,
-                w,
-                rel,
-                dist,
-                order,
-                best_d,
-                best_c,
-            )
+            for a in range(n_agents):
+                o = out[w, a]
+                px, py = state[w, a, 0], state[w, a, 1]
+                for d in range(6):
+                    o[d] = state[w, a, d]
+                qw, qx, qy, qz = state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9]
+                write_rotation(qw, qx, qy, qz, o, 6)
+                write_waypoint(state, waypoint, informed, w, a, o, 15)
+                write_neighbours(state, w, a, noise, nearest, rel, dist, order, o, o_nb)
+                filled = _nearest_columns(
+                    columns, grid_lo, cell, grid_shape, offsets, indices, px, py, best_d, best_c
+                )
+                for k in range(filled):
+                    c = best_c[k]
+                    o[o_col + 2 * k] = columns[c, 0] - px
+                    o[o_col + 2 * k + 1] = columns[c, 1] - py
+                if filled < m:
+                    yaw = yaw_of(qw, qx, qy, qz)
+                    for k in range(filled, m):
+                        o[o_col + 2 * k] = pad * np.cos(yaw)
+                        o[o_col + 2 * k + 1] = pad * np.sin(yaw)
 
 
 @nb.njit(cache=True, inline="always")
-def _observe_world(
-    state,
-    waypoint,
-    informed,
-    columns,
-    grid_lo,
-    cell,
-    nx,
-    ny,
-    offsets,
-    indices,
-    m,
-    nearest,
-    pad,
-    noise,
-    out,
-    w,
-    rel,
-    dist,
-    order,
-    best_d,
-    best_c,
-):
-    """One world's observations (``_full_state_kernel`` owns the scratch arrays)."""
-    n_agents = state.shape[1]
-    k_cols = columns.shape[0]
-    o_nb = 18
-    o_col = 18 + 3 * (n_agents - 1)
-    for a in range(n_agents):
-        o = out[w, a]
-        px, py = state[w, a, 0], state[w, a, 1]
-        for d in range(6):
-            o[d] = state[w, a, d]
-        qw, qx, qy, qz = state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9]
-        write_rotation(qw, qx, qy, qz, o, 6)
-        write_waypoint(state, waypoint, informed, w, a, o, 15)
-        write_neighbours(state, w, a, noise, nearest, rel, dist, order, o, o_nb)
-        # The m nearest columns by surface distance, kept sorted by insertion.
-        filled = 0
-        fx = (px - grid_lo[0]) / cell
-        fy = (py - grid_lo[1]) / cell
-        in_grid = 0.0 <= fx < nx and 0.0 <= fy < ny
-        if in_grid:
-            g = int(fx) * ny + int(fy)
-            first, last = offsets[g], offsets[g + 1]
-        else:
-            first, last = 0, k_cols
-        for i in range(first, last):
-            c = indices[i] if in_grid else i
-            dx = columns[c, 0] - px
-            dy = columns[c, 1] - py
-            s = np.sqrt(dx * dx + dy * dy) - columns[c, 2]
-            if filled == m and (m == 0 or s >= best_d[m - 1]):
-                continue
-            k = filled if filled < m else m - 1
-            while k > 0 and best_d[k - 1] > s:
-                best_d[k] = best_d[k - 1]
-                best_c[k] = best_c[k - 1]
-                k -= 1
-            best_d[k] = s
-            best_c[k] = c
-            if filled < m:
-                filled += 1
-        for k in range(filled):
-            c = best_c[k]
-            o[o_col + 2 * k] = columns[c, 0] - px
-            o[o_col + 2 * k + 1] = columns[c, 1] - py
+def _nearest_columns(columns, grid_lo, cell, grid_shape, offsets, indices, px, py, best_d, best_c):
+    """The m = len(best_d) nearest columns to (px, py) by surface distance, nearest first.
+
+    Writes their indices and distances into ``best_c`` and ``best_d``, kept sorted by
+    insertion (ties by column index), and returns how many were found (m, or fewer
+    when the world has fewer columns). Only the candidates of the point's grid cell are
+    ranked; outside the grid, every column.
+    """
+    m = best_d.shape[0]
+    if m == 0:
+        return 0
+    nx, ny = grid_shape
+    fx = (px - grid_lo[0]) / cell
+    fy = (py - grid_lo[1]) / cell
+    in_grid = 0.0 <= fx < nx and 0.0 <= fy < ny
+    if in_grid:
+        g = int(fx) * ny + int(fy)
+        first, last = offsets[g], offsets[g + 1]
+    else:
+        first, last = 0, columns.shape[0]
+    filled = 0
+    for i in range(first, last):
+        c = indices[i] if in_grid else i
+        dx = columns[c, 0] - px
+        dy = columns[c, 1] - py
+        s = np.sqrt(dx * dx + dy * dy) - columns[c, 2]
+        if filled == m and s >= best_d[m - 1]:
+            continue
+        k = filled if filled < m else m - 1
+        while k > 0 and best_d[k - 1] > s:
+            best_d[k] = best_d[k - 1]
+            best_c[k] = best_c[k - 1]
+            k -= 1
+        best_d[k] = s
+        best_c[k] = c
         if filled < m:
-            yaw = yaw_of(qw, qx, qy, qz)
-            for k in range(filled, m):
-                o[o_col + 2 * k] = pad * np.cos(yaw)
-                o[o_col + 2 * k + 1] = pad * np.sin(yaw)
+            filled += 1
+    return filled
