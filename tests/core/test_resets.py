@@ -25,6 +25,17 @@ def pass_waypoint(env, world, agent, new_index):
     env.reset_strategy.after_step(passed, np.full(env.n_worlds, RUNNING, dtype=np.int8))
 
 
+def save_world_2(env) -> np.ndarray:
+    """Hover 20 steps, move world 2's swarm, save it as a checkpoint; returns its state."""
+    for _ in range(20):
+        env.step(np.tile(env.dynamics.hover_action(), (env.num_envs, 1)))
+    env.state[2, :, 0:3] += np.array([4.0, 0.5, 0.2])
+    env.wp_index[2] = [1, 0]
+    saved_state = env.state[2].copy()
+    pass_waypoint(env, 2, 0, 1)
+    return saved_state
+
+
 def test_buffer_keeps_capacity_and_replaces_the_oldest():
     env = checkpoint_env(p_save=1.0, capacity=3)
     cp = env.reset_strategy
@@ -48,12 +59,7 @@ def test_no_checkpoint_from_a_finished_world():
 
 def test_restored_state_equals_saved_state():
     env = checkpoint_env(p_save=1.0, p_reset=1.0)
-    for _ in range(20):
-        env.step(np.tile(env.dynamics.hover_action(), (env.num_envs, 1)))
-    env.state[2, :, 0:3] += np.array([4.0, 0.5, 0.2])
-    env.wp_index[2] = [1, 0]
-    saved_state = env.state[2].copy()
-    pass_waypoint(env, 2, 0, 1)
+    saved_state = save_world_2(env)
     env.reset_worlds(np.array([2]))
     np.testing.assert_array_equal(env.state[2], saved_state)
     assert env.wp_index[2].tolist() == [1, 0]
@@ -129,16 +135,8 @@ def test_shared_buffer_takes_saves_from_every_world_in_order():
 
 
 def test_shared_checkpoint_restores_another_world_exactly():
-    env = swarmkit.make_env(
-        [*BASE, "env.n_worlds=3", "env.n_agents=2", "reset=checkpoint"]
-        + ["reset.p_save=1.0", "reset.p_reset=1.0", "reset.shared=true"]
-    )
-    for _ in range(20):
-        env.step(np.tile(env.dynamics.hover_action(), (env.num_envs, 1)))
-    env.state[2, :, 0:3] += np.array([4.0, 0.5, 0.2])
-    env.wp_index[2] = [1, 0]
-    saved_state = env.state[2].copy()
-    pass_waypoint(env, 2, 0, 1)
+    env = checkpoint_env(p_save=1.0, p_reset=1.0, shared="true")
+    saved_state = save_world_2(env)
     env.reset_worlds(np.array([0]))  # world 0 restarts from world 2's checkpoint
     np.testing.assert_array_equal(env.state[0], saved_state)
     assert env.wp_index[0].tolist() == [1, 0]
