@@ -1,4 +1,5 @@
-"""Vision-based observation from a 2D LiDAR cast through the world's ESDF (section 4.2.3).
+"""Vision-based observation from a 2D LiDAR (section 4.2.3), cast through the world's ESDF
+or, in worlds made of columns, intersected with the columns exactly.
 
 ``S_O = [v, R(q), p_wp, p_1..p_{n-1}, d_1..d_m]``, dim 15 + 3 (n - 1) + m: the thesis
 writes 18 + ..., but without p the fixed part is v (3) + R (9) + p_wp (3) = 15. The
@@ -44,14 +45,19 @@ class Lidar(Sensor):
       frame, m (z = 0); for a sector with no return, the point at ``max_range`` along the
       sector's first ray.
 
-    Trilinear interpolation overestimates the distance to a convex obstacle between grid
-    nodes (by up to ~1 cm for 0.2 m columns on a 0.1 m grid), which lengthens the ranges;
-    ``surface_offset`` takes a slightly positive ESDF level as the surface to centre
-    that error on zero. With ``full_scan`` false (the default) a ray stops as soon as it
-    cannot beat its sector's closest return: the observation, ``sector_ranges`` and
-    ``sector_points`` are those of a full scan, but ``scan`` then holds lower bounds for
-    such rays. Recorded flights turn ``full_scan`` on to draw every ray, and range noise
-    needs every true range, so with ``range_noise_std`` > 0 every ray is traced.
+    ``tracer`` picks how rays find their hits: ``columns`` intersects them with the
+    world's vertical columns exactly (``auto`` does so in worlds made of columns), ``esdf``
+    sphere-traces them through the ESDF grid (``auto`` elsewhere: meshes).
+
+    Of the ESDF trace: trilinear interpolation overestimates the distance to a convex
+    obstacle between grid nodes (by up to ~1 cm for 0.2 m columns on a 0.1 m grid), which
+    lengthens the ranges; ``surface_offset`` takes a slightly positive ESDF level as the
+    surface to centre that error on zero. With ``full_scan`` false (the default) a traced
+    ray stops as soon as it cannot beat its sector's closest return: the observation,
+    ``sector_ranges`` and ``sector_points`` are those of a full scan, but ``scan`` then
+    holds lower bounds for such rays. Recorded flights turn ``full_scan`` on to draw
+    every ray, and range noise needs every true range, so with ``range_noise_std`` > 0
+    every ray is traced. The column intersection always gives every ray's true range.
     """
 
     @dataclass
@@ -63,6 +69,7 @@ class Lidar(Sensor):
         surface_offset: float = 0.003  # m, ESDF level taken as the surface (class notes)
         max_steps: int = 96  # count, sphere-tracing steps per ray before giving up
         full_scan: bool = False  # -, trace every ray; false: only as far as the sectors need
+        tracer: Literal["auto", "esdf", "columns"] = "auto"  # -, how rays find their hits
         neighbour_order: Literal["nearest", "index"] = "nearest"  # -, order of the others
         range_noise_std: float = 0.0  # m, std of Gaussian noise on each return
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
@@ -95,6 +102,12 @@ class Lidar(Sensor):
                 "neighbour_order",
                 self.neighbour_order,
                 "allowed: nearest, index",
+            )
+            require(
+                self.tracer in ("auto", "esdf", "columns"),
+                "tracer",
+                self.tracer,
+                "allowed: auto, esdf, columns",
             )
             require(
                 self.range_noise_std >= 0.0,
@@ -132,6 +145,7 @@ class Lidar(Sensor):
                 f"it needs at least 2 nodes along each axis"
             )
         _ray_grid(world.esdf.values)  # decide once whether rays read one layer or all
+        self._columns = _ray_columns(world, self.params.tracer)
 
     def observe(
         self,
@@ -156,9 +170,12 @@ class Lidar(Sensor):
         full = p.full_scan or p.range_noise_std > 0.0  # noise applies to every true range
         esdf = self.world.esdf
         grid = _ray_grid(esdf.values)
-        # A one-layer grid takes the SIMD tracer, in a kernel of its own.
-        traced = grid.shape[2] == 1
-        if traced:
+        # Column worlds are cast analytically, a one-layer grid by the SIMD tracer, each
+        # in a kernel of its own; other grids inside the observation kernel.
+        traced = self._columns is not None or grid.shape[2] == 1
+        if self._columns is not None:
+            _column_scan_kernel(self._columns, state, self._cos, self._sin, p.max_range, self.scan)
+        elif traced:
             _layer_scan_kernel(
                 grid.reshape(-1),
                 grid.shape[0],
@@ -215,6 +232,7 @@ class Lidar(Sensor):
             p.surface_offset,
             p.hit_epsilon,
             p.max_steps,
+            p.tracer,
         )
 
 
@@ -224,25 +242,44 @@ def cast_rays(
     yaw: np.ndarray,
     n_rays: int = 60,
     max_range: float = 10.0,
+    tracer: str = "auto",
 ) -> np.ndarray:
     """Ranges (n, n_rays), m, of horizontal rays at headings ``yaw + 2 pi k / n_rays``.
 
-    Rays start at ``positions`` (n, 3, world frame) and are sphere-traced through
-    ``world.esdf``; a ray that hits nothing within ``max_range`` returns ``max_range``.
+    Rays start at ``positions`` (n, 3, world frame) and are cast as the sensor casts them
+    (``tracer`` as in :class:`Lidar`): intersected with the world's columns when it has
+    them, else sphere-traced through ``world.esdf``. A ray that hits nothing within
+    ``max_range`` returns ``max_range``.
     """
     p = Lidar.Params()
     return _cast(
-        world, positions, yaw, n_rays, max_range, p.surface_offset, p.hit_epsilon, p.max_steps
+        world,
+        positions,
+        yaw,
+        n_rays,
+        max_range,
+        p.surface_offset,
+        p.hit_epsilon,
+        p.max_steps,
+        tracer,
     )
 
 
-def _cast(world, positions, yaw, n_rays, max_range, level, eps, max_steps) -> np.ndarray:
+def _cast(world, positions, yaw, n_rays, max_range, level, eps, max_steps, tracer) -> np.ndarray:
     pos = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
     yaw = np.ascontiguousarray(yaw, dtype=np.float64).reshape(-1)
     if yaw.shape[0] != pos.shape[0]:
         raise ValueError(f"positions {pos.shape} and yaw {yaw.shape} disagree on n")
     cos_k, sin_k = _ray_table(n_rays)
     out = np.empty((pos.shape[0], n_rays))
+    columns = _ray_columns(world, tracer)
+    if columns is not None:
+        state = np.zeros((pos.shape[0], 1, 13))
+        state[:, 0, 0:3] = pos
+        state[:, 0, 6] = np.cos(yaw / 2)  # a quaternion of heading yaw
+        state[:, 0, 9] = np.sin(yaw / 2)
+        _column_scan_kernel(columns, state, cos_k, sin_k, float(max_range), out[:, None, :])
+        return out
     esdf = world.esdf
     grid = _ray_grid(esdf.values)
     if grid.shape[2] == 1:
@@ -283,6 +320,23 @@ def _cast(world, positions, yaw, n_rays, max_range, level, eps, max_steps) -> np
         out,
     )
     return out
+
+
+def _ray_columns(world: World, tracer: str) -> np.ndarray | None:
+    """The columns the rays are intersected with, or None to sphere-trace the ESDF.
+
+    ``auto`` takes the columns of a world made of them: its ESDF is theirs, and a ray's
+    exact intersection with a cylinder is both cheaper and exact, where the trace through
+    the grid is within about 1.3 cm of it.
+    """
+    if tracer == "esdf" or (tracer == "auto" and not world.has_primitives):
+        return None
+    if not world.has_primitives:
+        raise ConfigError(
+            f"sensor.tracer=columns: world {world.name!r} has no columns to intersect; "
+            f"use sensor.tracer=esdf or auto"
+        )
+    return np.ascontiguousarray(world.columns, dtype=np.float64)
 
 
 _GRIDS: dict[int, tuple[weakref.ref, np.ndarray]] = {}
@@ -807,3 +861,97 @@ def _lidar_kernel(
                     sector_points[w, a, sec, 1] = d * (s * cos_k[k] + c * sin_k[k])
                     sector_points[w, a, sec, 2] = 0.0
                     o[o_sec + sec] = d
+
+
+@nb.njit(cache=True, inline="always")
+def _intersect_columns(columns, px, py, pz, yaw, cos_k, sin_k, max_range, row, dir_x, dir_y):
+    """Exact ranges of one agent's horizontal rays against vertical columns, into ``row``.
+
+    A column [x, y, r, z_min, z_max] is seen at the agent's height pz when z_min <= pz <=
+    z_max. Only columns closer than ``max_range`` + r are visited, and of each only the
+    rays within a bound of its angular half-width asin(r / D) of its bearing: every hit
+    still passes the exact ray-circle test, so the approximate bearing and bound only
+    decide which rays to test. An agent inside a column reads 0 on every ray, as
+    the ESDF tracer does; a NaN position or heading reads NaN.
+    """
+    n = cos_k.shape[0]
+    step = 2.0 * np.pi / n
+    c, s = np.cos(yaw), np.sin(yaw)
+    for r in range(n):
+        row[r] = max_range
+        dir_x[r] = c * cos_k[r] - s * sin_k[r]
+        dir_y[r] = s * cos_k[r] + c * sin_k[r]
+    if np.isnan(px) or np.isnan(py) or np.isnan(pz) or np.isnan(yaw):
+        for r in range(n):
+            row[r] = np.nan
+        return
+    for j in range(columns.shape[0]):
+        if pz < columns[j, 3] or pz > columns[j, 4]:
+            continue
+        dx = columns[j, 0] - px
+        dy = columns[j, 1] - py
+        rad = columns[j, 2]
+        d2 = dx * dx + dy * dy
+        reach = max_range + rad
+        if d2 >= reach * reach:
+            continue
+        c2 = d2 - rad * rad
+        if c2 <= 0.0:
+            for r in range(n):
+                row[r] = 0.0
+            return
+        d = np.sqrt(d2)
+        bearing = _bearing(dx, dy) - yaw  # in (-2 pi, 2 pi): the heading is finite
+        if bearing < 0.0:
+            bearing += 2.0 * np.pi
+        x = rad / d
+        # An upper bound of asin(x) (x (1 + 0.3 x^2) >= asin x up to x = 0.7), widened
+        # by far more than the bearing's error.
+        half = (x * (1.0 + 0.3 * x * x) if x < 0.7 else 0.5 * np.pi) + 1e-3
+        # Rays k with |k step - bearing| <= half; bearing - half > -pi, so +n floors.
+        lo = int((bearing - half) / step + n + 1.0) - n
+        hi = int((bearing + half) / step)
+        for k in range(lo, hi + 1):
+            r = k + n if k < 0 else (k - n if k >= n else k)
+            b = dx * dir_x[r] + dy * dir_y[r]
+            disc = b * b - c2
+            if b > 0.0 and disc >= 0.0:
+                t = b - np.sqrt(disc)
+                if t < row[r]:
+                    row[r] = t
+
+
+@nb.njit(cache=True, inline="always")
+def _bearing(dx, dy):
+    """atan2(dy, dx) within 2e-5 rad, rad: it only picks the rays to test, with a margin."""
+    ax, ay = abs(dx), abs(dy)
+    big = max(ax, ay)
+    if big == 0.0:
+        return 0.0
+    z = min(ax, ay) / big
+    z2 = z * z
+    a = z * (0.9998660 + z2 * (-0.3302995 + z2 * (0.1801410 + z2 * (-0.0851330 + z2 * 0.0208351))))
+    if ay > ax:
+        a = 0.5 * np.pi - a
+    if dx < 0.0:
+        a = np.pi - a
+    return -a if dy < 0.0 else a
+
+
+@nb.njit(cache=True, parallel=True)
+def _column_scan_kernel(columns, state, cos_k, sin_k, max_range, scan):
+    """Every agent's scan, ``scan`` (W, A, n_rays) m, from the columns' exact hits."""
+    n_agents = state.shape[1]
+    total = state.shape[0] * n_agents
+    n = cos_k.shape[0]
+    for chunk in nb.prange((total + _AGENTS_PER_CHUNK - 1) // _AGENTS_PER_CHUNK):
+        dir_x = np.empty(n)
+        dir_y = np.empty(n)
+        for k in range(chunk * _AGENTS_PER_CHUNK, min((chunk + 1) * _AGENTS_PER_CHUNK, total)):
+            w = k // n_agents
+            a = k - w * n_agents
+            yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
+            _intersect_columns(
+                columns, state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
+                cos_k, sin_k, max_range, scan[w, a], dir_x, dir_y,
+            )  # fmt: skip

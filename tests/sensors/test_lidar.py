@@ -151,18 +151,41 @@ def test_yaw_moves_the_hit_to_its_sector(one_column, yaw_deg, ray, sector):
     np.testing.assert_allclose(sensor.sector_points[0, 0, sector], [2.8, 0.0, 0.0], atol=TOL)
 
 
+def random_rays(world):
+    """About 160k rays from 2670 free points of ``world`` at random headings."""
+    rng = np.random.default_rng(1)
+    p = rng.uniform([-10.0, -10.0, 0.5], [10.0, 10.0, 2.5], size=(3000, 3))
+    p = p[world.sdf(p) > 0.1]
+    yaw = rng.uniform(-np.pi, np.pi, len(p))
+    origins = np.repeat(p, 60, axis=0)
+    headings = (yaw[:, None] + 2 * np.pi * np.arange(60) / 60).reshape(-1)
+    return p, yaw, origins, headings
+
+
+@pytest.mark.parametrize("kind", ["extruded", "capped"])
+def test_column_tracer_is_exact(forest, capped_forest, kind):
+    # Capped columns end at z = 2.6 m: points above that see nothing of them.
+    world = forest if kind == "extruded" else capped_forest
+    p, yaw, origins, headings = random_rays(world)
+    got = cast_rays(world, p, yaw, 60, 10.0, tracer="columns").reshape(-1)
+    want = analytic_ranges(world.columns, origins, headings, 10.0)
+    if kind == "capped":
+        want[origins[:, 2] > 2.6] = 10.0
+    assert got.size > 150_000 and (got < 10.0).mean() > 0.3  # 49% of the rays hit
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    # On column worlds "auto" takes this tracer.
+    np.testing.assert_array_equal(
+        cast_rays(world, p[:50], yaw[:50]), got[: 50 * 60].reshape(50, 60)
+    )
+
+
 @pytest.mark.parametrize("kind", ["extruded", "capped"])
 def test_random_rays_match_ray_cylinder_intersection(forest, capped_forest, kind):
     # Extruded worlds are cast through one ESDF layer, capped ones through the full grid.
     forest = forest if kind == "extruded" else capped_forest
     assert (_ray_grid(forest.esdf.values).shape[2] == 1) == (kind == "extruded")
-    rng = np.random.default_rng(1)
-    p = rng.uniform([-10.0, -10.0, 0.5], [10.0, 10.0, 2.5], size=(3000, 3))
-    p = p[forest.sdf(p) > 0.1]
-    yaw = rng.uniform(-np.pi, np.pi, len(p))
-    got = cast_rays(forest, p, yaw, 60, 10.0).reshape(-1)
-    origins = np.repeat(p, 60, axis=0)
-    headings = (yaw[:, None] + 2 * np.pi * np.arange(60) / 60).reshape(-1)
+    p, yaw, origins, headings = random_rays(forest)
+    got = cast_rays(forest, p, yaw, 60, 10.0, tracer="esdf").reshape(-1)
     want = analytic_ranges(forest.columns, origins, headings, 10.0)
     # A ray passing within 1 cm of a column's silhouette is ill-conditioned for any
     # grid-based caster: a sub-centimetre change of the surface moves its range by metres.
@@ -192,12 +215,44 @@ def _near_silhouette(columns, origins, headings, hit, tol) -> np.ndarray:
     return near
 
 
-def test_rays_are_horizontal_at_the_agent_height():
+@pytest.mark.parametrize("tracer", ["esdf", "columns"])
+def test_rays_are_horizontal_at_the_agent_height(tracer):
     # A column ending at z = 2 m blocks rays at 1.5 m but not at 2.3 m, 0.3 m above its top.
     world = column_world([column(3.0, 0.0, top=2.0)])
-    scan = cast_rays(world, [[0.0, 0.0, 1.5], [0.0, 0.0, 2.3]], [0.0, 0.0])
+    scan = cast_rays(world, [[0.0, 0.0, 1.5], [0.0, 0.0, 2.3]], [0.0, 0.0], tracer=tracer)
     assert scan[0, 0] == pytest.approx(2.8, abs=TOL)
     assert np.all(scan[1] == 10.0)
+
+
+def test_both_tracers_give_the_same_observation_within_2_cm(forest):
+    rng = np.random.default_rng(3)
+    p = rng.uniform([-9.0, -9.0, 1.0], [9.0, 9.0, 2.0], size=(4000, 3))
+    p = p[forest.sdf(p) > 0.1][:2000].reshape(500, 4, 3)
+    state = make_state(p, rng.uniform(-np.pi, np.pi, (500, 4)))
+    obs = {}
+    for tracer in ("esdf", "columns"):
+        sensor = SENSORS.build("lidar", {"tracer": tracer}, "sensor", world=forest, n_agents=4)
+        obs[tracer] = observe(sensor, state)
+    sectors = sensor.layout["sectors"]
+    err = np.abs(obs["esdf"][..., sectors] - obs["columns"][..., sectors])
+    # A ray grazing a trunk within 1 cm may hit for one tracer and miss for the other
+    # (see the bracket above); such a ray can be its sector's minimum.
+    assert np.median(err) < 0.005 and (err < TOL).mean() > 0.99  # measured: 82 of 12000 off
+    other = np.ones(sensor.obs_dim, dtype=bool)
+    other[sectors] = False
+    np.testing.assert_array_equal(obs["esdf"][..., other], obs["columns"][..., other])
+
+
+def test_column_tracer_needs_columns(one_column):
+    import dataclasses
+
+    mesh_only = dataclasses.replace(one_column, columns=None)
+    with pytest.raises(ConfigError, match=r"sensor\.tracer=columns"):
+        SENSORS.build("lidar", {"tracer": "columns"}, "sensor", world=mesh_only, n_agents=2)
+    auto = SENSORS.build("lidar", {}, "sensor", world=mesh_only, n_agents=2)
+    assert auto._columns is None  # auto falls back to the ESDF trace
+    with pytest.raises(ConfigError, match=r"sensor\.tracer"):
+        SENSORS.build("lidar", {"tracer": "mesh"}, "sensor", world=one_column, n_agents=2)
 
 
 def test_no_hit_returns_max_range(one_column):
@@ -411,3 +466,11 @@ def test_every_sensor_fills_its_contract(forest, name):
     np.testing.assert_allclose(wp[informed], (waypoint - p)[informed], atol=1e-5)
     with pytest.raises(ValueError, match="float32"):
         sensor.observe(state, waypoint, informed, np.zeros((3, 5, sensor.obs_dim)))
+
+
+@pytest.mark.parametrize("tracer", ["esdf", "columns"])
+def test_diverged_positions_do_not_hang_a_ray(one_column, tracer):
+    # NaN reads NaN; a position at infinity sees nothing.
+    scan = cast_rays(one_column, [[np.nan, 0, 1.5], [0, 0, np.inf]], [0.0, 0.0], tracer=tracer)
+    assert np.isnan(scan[0]).all()
+    np.testing.assert_array_equal(scan[1], 10.0)
