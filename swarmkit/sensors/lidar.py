@@ -39,7 +39,8 @@ class Lidar(Sensor):
     direction. Other agents are not seen by the rays (as in the thesis); their relative
     positions are part of the observation instead. After each ``observe``:
 
-    * ``scan`` (W, A, n_rays): range of every ray, m; ``max_range`` where nothing is hit.
+    * ``scan`` (W, A, n_rays) float32: range of every ray, m; ``max_range`` where nothing
+      is hit (float32 like the observation: half the memory, 1e-6 m at 10 m).
     * ``sector_ranges`` (W, A, m): closest range per sector, m (the d_j of the observation).
     * ``sector_points`` (W, A, m, 3): that closest point relative to the agent, world
       frame, m (z = 0); for a sector with no return, the point at ``max_range`` along the
@@ -134,7 +135,7 @@ class Lidar(Sensor):
         )
         self.obs_dim = 15 + 3 * (self.n_agents - 1) + m
         self._cos, self._sin = _ray_table(params.n_rays)
-        self.scan = np.zeros((0, self.n_agents, params.n_rays))
+        self.scan = np.zeros((0, self.n_agents, params.n_rays), dtype=np.float32)
         self.sector_ranges = np.zeros((0, self.n_agents, m))
         self.sector_points = np.zeros((0, self.n_agents, m, 3))
 
@@ -158,7 +159,7 @@ class Lidar(Sensor):
         n_worlds = self._check(state, waypoint, informed, out)
         p = self.params
         if self.scan.shape[0] != n_worlds:
-            self.scan = np.zeros((n_worlds, self.n_agents, p.n_rays))
+            self.scan = np.zeros((n_worlds, self.n_agents, p.n_rays), dtype=np.float32)
             self.sector_ranges = np.zeros((n_worlds, self.n_agents, p.n_sectors))
             self.sector_points = np.zeros((n_worlds, self.n_agents, p.n_sectors, 3))
         range_noise = NO_NOISE3
