@@ -3,7 +3,7 @@
 Both run on the CPU with the same number of agents (4 per world) and threads, random
 actions, in one process: ``python benchmarks/vmas_compare.py --agents 4096``. VMAS's
 agents are 2D discs whose LiDAR sees the other agents; swarmkit's are quadrotors whose
-LiDAR (60 rays, ESDF sphere tracing) sees the columns. Needs ``pip install swarmkit[vmas]``.
+LiDAR (60 rays, exact ray-cylinder hits) sees the columns. Needs ``pip install swarmkit[vmas]``.
 """
 
 from __future__ import annotations

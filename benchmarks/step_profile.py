@@ -1,0 +1,81 @@
+"""Where one env step spends its time: nanoseconds per agent-step of each stage.
+
+``python benchmarks/step_profile.py --sensor full_state --agents 16384 --threads 2
+[overrides ...]`` steps the env with random actions (so worlds crash and reset often, as
+in ``swarmkit bench``) and times every stage of ``SwarmVecEnv.step_arrays`` by wrapping
+it: the action check, dynamics, episode kernel, sensor, reward terms, reset strategy and
+the bookkeeping of finished worlds. What no stage accounts for is the NumPy glue
+between them. Wrapping adds a few hundred nanoseconds per stage and step, nothing per
+agent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sensor", default="full_state", help="full_state or lidar")
+    parser.add_argument("--agents", type=int, default=16384, help="agents in total, 4 a world")
+    parser.add_argument("--threads", type=int, default=1, help="Numba threads")
+    parser.add_argument("--steps", type=int, default=200, help="timed steps")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. world=forest")
+    args = parser.parse_args()
+
+    import numba
+
+    import swarmkit.core.env as env_module
+    from swarmkit.core.bench import sim_config
+
+    numba.set_num_threads(args.threads)
+    env = env_module.SwarmVecEnv(sim_config(args.sensor, args.agents, args.overrides))
+    spent: dict[str, float] = defaultdict(float)
+
+    def timed(owner, name: str, label: str) -> None:
+        inner = getattr(owner, name)
+
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            out = inner(*a, **k)
+            spent[label] += time.perf_counter() - t0
+            return out
+
+        setattr(owner, name, wrapper)
+
+    timed(env, "check_actions", "check actions")
+    timed(env.dynamics, "step", "dynamics")
+    timed(env_module, "episode_kernel", "episode kernel")
+    timed(env.sensor, "observe", "sensor (incl. after resets)")
+    timed(env.rewards, "compute", "rewards")
+    timed(env.reset_strategy, "after_step", "reset strategy, after step")
+    timed(env, "_record_done", "finished worlds' records")
+    timed(env, "reset_worlds", "resets")
+
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (env.num_envs, env.action_space.shape[0])).astype(np.float32)
+    for _ in range(20):  # compile and warm up
+        env.step_arrays(actions)
+    spent.clear()
+    t0 = time.perf_counter()
+    for _ in range(args.steps):
+        env.step_arrays(actions)
+    total = time.perf_counter() - t0
+    per = 1e9 / (args.steps * env.num_envs)  # ns per agent-step per second spent
+    print(
+        f"sensor={args.sensor}, {env.num_envs} agents, {args.threads} thread(s): "
+        f"{total * per:.0f} ns/agent-step = {env.num_envs * args.steps / total / 1e6:.2f}M "
+        f"agent-steps/s"
+    )
+    for label, seconds in spent.items():
+        print(f"  {label:30s} {seconds * per:7.1f} ns  {100 * seconds / total:5.1f}%")
+    rest = total - sum(spent.values())
+    print(f"  {'NumPy glue':30s} {rest * per:7.1f} ns  {100 * rest / total:5.1f}%")
+
+
+if __name__ == "__main__":
+    main()
