@@ -169,40 +169,10 @@ class Lidar(Sensor):
             )
         nb_noise = self.neighbour_noise(rng, n_worlds, p.neighbour_noise_std)
         full = p.full_scan or p.range_noise_std > 0.0  # noise applies to every true range
-        esdf = self.world.esdf
-        grid = _ray_grid(esdf.values)
-        # Column worlds are cast analytically, a one-layer grid by the SIMD tracer, each
-        # in a kernel of its own; other grids inside the observation kernel.
-        traced = self._columns is not None or grid.shape[2] == 1
-        if self._columns is not None:
-            _column_scan_kernel(self._columns, state, self._cos, self._sin, p.max_range, self.scan)
-        elif traced:
-            _layer_scan_kernel(
-                grid.reshape(-1),
-                grid.shape[0],
-                grid.shape[1],
-                esdf.shape[2],
-                esdf.origin,
-                float(esdf.spacing),
-                state,
-                self._cos,
-                self._sin,
-                p.n_sectors,
-                p.max_range,
-                p.surface_offset,
-                p.hit_epsilon,
-                p.max_steps,
-                full,
-                self.scan,
-            )
-        _lidar_kernel(
+        _scan_rays(
+            self.world,
+            self._columns,
             state,
-            waypoint,
-            informed,
-            grid,
-            esdf.shape[2],
-            esdf.origin,
-            float(esdf.spacing),
             self._cos,
             self._sin,
             p.n_sectors,
@@ -211,7 +181,16 @@ class Lidar(Sensor):
             p.hit_epsilon,
             p.max_steps,
             full,
-            traced,
+            self.scan,
+        )
+        _lidar_kernel(
+            state,
+            waypoint,
+            informed,
+            self._cos,
+            self._sin,
+            p.n_sectors,
+            p.max_range,
             p.neighbour_order == "nearest",
             range_noise,
             nb_noise,
@@ -272,55 +251,38 @@ def _cast(world, positions, yaw, n_rays, max_range, level, eps, max_steps, trace
     if yaw.shape[0] != pos.shape[0]:
         raise ValueError(f"positions {pos.shape} and yaw {yaw.shape} disagree on n")
     cos_k, sin_k = _ray_table(n_rays)
-    out = np.empty((pos.shape[0], n_rays))
+    # The sensor's own tracers, fed a state of the given positions and headings, so both
+    # give the same ranges.
+    state = np.zeros((pos.shape[0], 1, 13))
+    state[:, 0, 0:3] = pos
+    state[:, 0, 6] = np.cos(yaw / 2)  # the quaternion of heading yaw
+    state[:, 0, 9] = np.sin(yaw / 2)
+    out = np.empty((pos.shape[0], 1, n_rays))
     columns = _ray_columns(world, tracer)
+    _scan_rays(
+        world, columns, state, cos_k, sin_k, 1, float(max_range), float(level), float(eps),
+        int(max_steps), True, out,
+    )  # fmt: skip
+    return out[:, 0]
+
+
+def _scan_rays(
+    world, columns, state, cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan
+) -> None:
+    """Every agent's ranges into ``scan`` (W, A, n_rays): exact hits with ``columns``
+    when given, else sphere tracing through one ESDF layer (extruded worlds) or the
+    whole grid. ``m`` sectors and ``full`` as in :class:`Lidar`."""
     if columns is not None:
-        state = np.zeros((pos.shape[0], 1, 13))
-        state[:, 0, 0:3] = pos
-        state[:, 0, 6] = np.cos(yaw / 2)  # a quaternion of heading yaw
-        state[:, 0, 9] = np.sin(yaw / 2)
-        _column_scan_kernel(columns, state, cos_k, sin_k, float(max_range), out[:, None, :])
-        return out
+        _column_scan_kernel(columns, state, cos_k, sin_k, max_range, scan)
+        return
     esdf = world.esdf
     grid = _ray_grid(esdf.values)
+    args = (esdf.shape[2], esdf.origin, float(esdf.spacing), state, cos_k, sin_k, m)
+    trace = (max_range, level, eps, max_steps, full, scan)
     if grid.shape[2] == 1:
-        # The tracer the sensor uses on such a grid, so both give the same ranges.
-        _layer_cast_kernel(
-            grid.reshape(-1),
-            grid.shape[0],
-            grid.shape[1],
-            esdf.shape[2],
-            esdf.origin,
-            float(esdf.spacing),
-            pos,
-            yaw,
-            cos_k,
-            sin_k,
-            float(max_range),
-            float(level),
-            float(eps),
-            int(max_steps),
-            out.reshape(pos.shape[0], 1, n_rays),
-        )
-        return out
-    n_chunks = min(pos.shape[0], 8 * nb.get_num_threads())
-    _cast_kernel(
-        grid,
-        esdf.shape[2],
-        esdf.origin,
-        float(esdf.spacing),
-        pos,
-        yaw,
-        cos_k,
-        sin_k,
-        float(max_range),
-        float(level),
-        float(eps),
-        int(max_steps),
-        n_chunks,
-        out,
-    )
-    return out
+        _layer_scan_kernel(grid.reshape(-1), grid.shape[0], grid.shape[1], *args, *trace)
+    else:
+        _grid_scan_kernel(grid, *args, *trace)
 
 
 def _ray_columns(world: World, tracer: str) -> np.ndarray | None:
@@ -684,85 +646,34 @@ def _layer_scan_kernel(
 
 
 @nb.njit(cache=True, parallel=True, fastmath=_FAST)
-def _layer_cast_kernel(
-    flat, nx, ny, nz, origin, spacing, positions, yaw, cos_k, sin_k, max_range, level, eps,
-    max_steps, out,
+def _grid_scan_kernel(
+    values, nz, origin, spacing, state, cos_k, sin_k, m, max_range, level, eps, max_steps,
+    full, scan,
 ):  # fmt: skip
-    """Ranges ``out`` (n, 1, n_rays) m from ``positions`` (n, 3) at ``yaw`` (n,)."""
-    total = positions.shape[0]
+    """Every agent's scan, ``scan`` (W, A, n_rays) m, through a 3D grid; ``m`` sectors."""
+    n_agents = state.shape[1]
+    total = state.shape[0] * n_agents
     n = cos_k.shape[0]
-    sector = np.zeros(n, dtype=np.int64)
+    sector = np.arange(n) // (n // m)
     for chunk in nb.prange((total + _AGENTS_PER_CHUNK - 1) // _AGENTS_PER_CHUNK):
         # One statement per array: unpacking a tuple of arrays counts as an alias.
-        t = np.empty(n)
+        t_cur = np.empty(n)
         t_prev = np.empty(n)
         d_prev = np.empty(n)
-        d = np.empty(n)
         dir_x = np.empty(n)
         dir_y = np.empty(n)
-        ray = np.empty(n, dtype=np.int64)
-        best = np.empty(1)
+        active = np.empty(n, dtype=np.int64)
+        best = np.empty(m)
         for k in range(chunk * _AGENTS_PER_CHUNK, min((chunk + 1) * _AGENTS_PER_CHUNK, total)):
-            _trace_layer(
-                flat, nx, ny, nz, origin, spacing,
-                positions[k, 0], positions[k, 1], positions[k, 2], yaw[k],
-                cos_k, sin_k, sector, max_range, level, eps, max_steps, True,
-                out, k, 0, t, t_prev, d_prev, dir_x, dir_y, d, ray, best,
-            )  # fmt: skip
-
-
-@nb.njit(cache=True, parallel=True, fastmath=_FAST)
-def _cast_kernel(
-    values,
-    nz,
-    origin,
-    spacing,
-    positions,
-    yaw,
-    cos_k,
-    sin_k,
-    max_range,
-    level,
-    eps,
-    max_steps,
-    n_chunks,
-    out,
-):
-    n_rays = cos_k.shape[0]
-    n = positions.shape[0]
-    for ch in nb.prange(n_chunks):
-        t_cur, t_prev, d_prev = np.empty(n_rays), np.empty(n_rays), np.empty(n_rays)
-        dir_x, dir_y = np.empty(n_rays), np.empty(n_rays)
-        active = np.empty(n_rays, dtype=np.int64)
-        best = np.empty(1)
-        sector = np.zeros(n_rays, dtype=np.int64)
-        for a in range(ch * n // n_chunks, (ch + 1) * n // n_chunks):
+            w = k // n_agents
+            a = k - w * n_agents
+            yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
             _scan_one(
-                values,
-                nz,
-                origin,
-                spacing,
-                positions[a, 0],
-                positions[a, 1],
-                positions[a, 2],
-                yaw[a],
-                cos_k,
-                sin_k,
-                sector,
-                max_range,
-                level,
-                eps,
-                max_steps,
-                True,
-                out[a],
-                t_cur,
-                t_prev,
-                d_prev,
-                dir_x,
-                dir_y,
-                active,
-                best,
-            )
+                values, nz, origin, spacing,
+                state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
+                cos_k, sin_k, sector, max_range, level, eps, max_steps, full,
+                scan[w, a], t_cur, t_prev, d_prev, dir_x, dir_y, active, best,
+            )  # fmt: skip
 
 
 @nb.njit(cache=True, parallel=True, fastmath=_FAST)
@@ -770,19 +681,10 @@ def _lidar_kernel(
     state,
     waypoint,
     informed,
-    values,
-    nz,
-    origin,
-    spacing,
     cos_k,
     sin_k,
     m,
     max_range,
-    level,
-    eps,
-    max_steps,
-    full,
-    traced,
     nearest,
     range_noise,
     nb_noise,
@@ -791,11 +693,10 @@ def _lidar_kernel(
     sector_ranges,
     sector_points,
 ):
-    """The observation; unless ``traced`` (``scan`` already filled), the scan as well."""
+    """The observation and the sector minima, from the ranges already in ``scan``."""
     n_worlds, n_agents = state.shape[0], state.shape[1]
     n_rays = cos_k.shape[0]
     per = n_rays // m
-    sector = np.arange(n_rays) // per
     noisy = range_noise.shape[0] > 0
     o_sec = 15 + 3 * (n_agents - 1)
     per_chunk = max(_AGENTS_PER_CHUNK // n_agents, 1)  # worlds per parallel work item
@@ -803,43 +704,12 @@ def _lidar_kernel(
         rel = np.empty((n_agents, 3))
         dist = np.empty(n_agents)
         order = np.empty(n_agents, dtype=np.int64)
-        t_cur, t_prev, d_prev = np.empty(n_rays), np.empty(n_rays), np.empty(n_rays)
-        dir_x, dir_y = np.empty(n_rays), np.empty(n_rays)
-        active = np.empty(n_rays, dtype=np.int64)
-        best = np.empty(m)
         for w in range(chunk * per_chunk, min((chunk + 1) * per_chunk, n_worlds)):
             for a in range(n_agents):
                 o = out[w, a]
                 qw, qx, qy, qz = state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9]
                 yaw = yaw_of(qw, qx, qy, qz)
                 row = scan[w, a]
-                if not traced:
-                    _scan_one(
-                        values,
-                        nz,
-                        origin,
-                        spacing,
-                        state[w, a, 0],
-                        state[w, a, 1],
-                        state[w, a, 2],
-                        yaw,
-                        cos_k,
-                        sin_k,
-                        sector,
-                        max_range,
-                        level,
-                        eps,
-                        max_steps,
-                        full,
-                        row,
-                        t_cur,
-                        t_prev,
-                        d_prev,
-                        dir_x,
-                        dir_y,
-                        active,
-                        best,
-                    )
                 if noisy:
                     # A ray without a return stays without one; returns stay in [0, max_range].
                     for r in range(n_rays):
