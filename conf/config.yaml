@@ -31,6 +31,8 @@ train:
   threads: 2           # torch and Numba threads of this job
   progress: true       # progress bar
   record_every: 50     # policy updates between recorded evaluation flights (0: never)
+  stop_success: null   # stop once a deterministic evaluation reaches this success rate
+  max_minutes: null    # stop after this much wall-clock time (the LR schedule still spans total_timesteps)
 
 resume: null           # `swarmkit train resume=<run dir>` continues a run
 run: null              # `swarmkit eval run=<run dir>` evaluates a run's policy

@@ -62,10 +62,20 @@ class Evaluator(BaseCallback):
     Deterministic evaluation of a shared policy can collapse where the stochastic one
     succeeds (every agent aiming at the same point), and PPO's success can drop sharply
     between updates, so the model kept for use is the best evaluated one, not the last.
+    With ``stop_success``, training stops after the first evaluation whose success rate
+    reaches it.
     """
 
-    def __init__(self, eval_env: SwarmVecEnv, run_dir: Path, every: int, plot_every: int) -> None:
+    def __init__(
+        self,
+        eval_env: SwarmVecEnv,
+        run_dir: Path,
+        every: int,
+        plot_every: int,
+        stop_success: float | None = None,
+    ) -> None:
         super().__init__()
+        self.stop_success = stop_success
         self.eval_env = eval_env
         self.run_dir = Path(run_dir)
         self.every = every
@@ -84,7 +94,13 @@ class Evaluator(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_at:
             self.next_at += self.every
-            self.evaluate()
+            m = self.evaluate()
+            if self.stop_success is not None and m["success_rate"] >= self.stop_success:
+                print(
+                    f"stopping at {self.num_timesteps} steps: evaluation success "
+                    f"{m['success_rate']:.3f} >= train.stop_success={self.stop_success}"
+                )
+                return False
         return True
 
     def policy(self):
@@ -136,6 +152,31 @@ class Evaluator(BaseCallback):
             (best / "metrics.json").write_text(json.dumps(m, indent=2))
         self.last = m
         return m
+
+
+class WallClockLimit(BaseCallback):
+    """Stops training once ``minutes`` of wall-clock time have passed since it started.
+
+    The learning rate still follows its schedule over ``train.total_timesteps``, so a run
+    stopped early has not annealed it all the way.
+    """
+
+    def __init__(self, minutes: float) -> None:
+        super().__init__()
+        self.minutes = minutes
+
+    def _on_training_start(self) -> None:
+        self.start = time.time()
+
+    def _on_step(self) -> bool:
+        elapsed = (time.time() - self.start) / 60.0
+        if elapsed < self.minutes:
+            return True
+        print(
+            f"stopping at {self.num_timesteps} steps: {elapsed:.1f} min of wall-clock time "
+            f"reached train.max_minutes={self.minutes}"
+        )
+        return False
 
 
 class ProgressBar(BaseCallback):

@@ -72,6 +72,8 @@ class TrainParams:
     threads: int = 2  # torch and Numba threads for this job
     progress: bool = True  # show a progress bar
     record_every: int = 50  # policy updates between recorded evaluation flights (0: never)
+    stop_success: float | None = None  # stop once an evaluation reaches this success (null: never)
+    max_minutes: float | None = None  # stop after this much wall-clock time (null: never)
 
     def __post_init__(self) -> None:
         require(
@@ -79,6 +81,24 @@ class TrainParams:
         )
         require(self.eval_episodes >= 1, "eval_episodes", self.eval_episodes, "must be at least 1")
         require(self.threads >= 1, "threads", self.threads, "must be at least 1")
+        require(
+            self.stop_success is None or 0.0 <= self.stop_success <= 1.0,
+            "stop_success",
+            self.stop_success,
+            "a success rate in [0, 1] or null",
+        )
+        require(
+            self.stop_success is None or self.eval_every > 0,
+            "stop_success",
+            self.stop_success,
+            "needs evaluations: train.eval_every > 0",
+        )
+        require(
+            self.max_minutes is None or self.max_minutes > 0,
+            "max_minutes",
+            self.max_minutes,
+            "a positive number of minutes or null",
+        )
 
 
 def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
@@ -128,7 +148,7 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from swarmkit.core.callbacks import Evaluator, ProgressBar, SwarmMetrics
+    from swarmkit.core.callbacks import Evaluator, ProgressBar, SwarmMetrics, WallClockLimit
     from swarmkit.core.env import SwarmVecEnv, to_plain
     from swarmkit.core.runs import latest_checkpoint
 
@@ -176,7 +196,17 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     eval_cfg["seed"] = int(plain.get("seed", 0)) + 10_000
     callbacks = [SwarmMetrics()]
     if tp.eval_every > 0:
-        callbacks.append(Evaluator(SwarmVecEnv(eval_cfg), run_dir, tp.eval_every, tp.plot_every))
+        callbacks.append(
+            Evaluator(
+                SwarmVecEnv(eval_cfg),
+                run_dir,
+                tp.eval_every,
+                tp.plot_every,
+                stop_success=tp.stop_success,
+            )
+        )
+    if tp.max_minutes is not None:
+        callbacks.append(WallClockLimit(tp.max_minutes))
     if tp.record_every > 0:
         from swarmkit.core.recording import RecordingCallback, recording_config
 

@@ -123,3 +123,50 @@ def test_eval_needs_a_run_or_a_controller(tmp_path):
     out = swarmkit("eval", cwd=tmp_path)
     assert out.returncode == 2
     assert "run=<run dir>" in out.stderr and "controller=<name>" in out.stderr
+
+
+def _trained_steps(run_dir: Path) -> int:
+    from stable_baselines3 import PPO
+
+    return PPO.load(str(run_dir / "final" / "model.zip"), device="cpu").num_timesteps
+
+
+def _run_dir(out) -> Path:
+    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("run directory: "))
+    return Path(line.split(": ", 1)[1])
+
+
+def test_stop_success_ends_training_at_the_first_good_evaluation(tmp_path):
+    # Any evaluation reaches a success rate of 0: training stops at the first, 1024 steps.
+    tiny = [a for a in TINY if not a.startswith("train.total_timesteps")]
+    out = swarmkit(
+        "train", *tiny, "train.total_timesteps=8192", "train.stop_success=0", cwd=tmp_path
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "stopping at 1024 steps: evaluation success" in out.stdout
+    run_dir = _run_dir(out)
+    assert len((run_dir / "eval_history.jsonl").read_text().splitlines()) == 1
+    assert _trained_steps(run_dir) == 1024
+
+
+def test_max_minutes_ends_training_on_the_clock(tmp_path):
+    tiny = [a for a in TINY if not a.startswith("train.total_timesteps")]
+    out = swarmkit(
+        "train", *tiny, "train.total_timesteps=100000", "train.max_minutes=0.0001", cwd=tmp_path
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "min of wall-clock time reached train.max_minutes=0.0001" in out.stdout
+    assert _trained_steps(_run_dir(out)) < 100000
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("train.stop_success=1.5", "train.stop_success=1.5: a success rate in [0, 1] or null"),
+        ("train.max_minutes=0", "train.max_minutes=0"),
+    ],
+)
+def test_bad_stopping_rules_are_refused(tmp_path, override, message):
+    out = swarmkit("train", *TINY, override, cwd=tmp_path)
+    assert out.returncode == 2
+    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
