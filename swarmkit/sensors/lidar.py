@@ -270,19 +270,16 @@ def _scan_rays(
     world, columns, state, cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan
 ) -> None:
     """Every agent's ranges into ``scan`` (W, A, n_rays): exact hits with ``columns``
-    when given, else sphere tracing through one ESDF layer (extruded worlds) or the
-    whole grid. ``m`` sectors and ``full`` as in :class:`Lidar`."""
+    when given, else sphere tracing through the ESDF. ``m`` sectors and ``full`` as in
+    :class:`Lidar`."""
     if columns is not None:
         _column_scan_kernel(columns, state, cos_k, sin_k, max_range, scan)
         return
     esdf = world.esdf
-    grid = _ray_grid(esdf.values)
-    args = (esdf.shape[2], esdf.origin, float(esdf.spacing), state, cos_k, sin_k, m)
-    trace = (max_range, level, eps, max_steps, full, scan)
-    if grid.shape[2] == 1:
-        _layer_scan_kernel(grid.reshape(-1), grid.shape[0], grid.shape[1], *args, *trace)
-    else:
-        _grid_scan_kernel(grid, *args, *trace)
+    _trace_kernel(
+        _ray_grid(esdf.values), esdf.shape[2], esdf.origin, float(esdf.spacing), state,
+        cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan,
+    )  # fmt: skip
 
 
 def _ray_columns(world: World, tracer: str) -> np.ndarray | None:
@@ -318,7 +315,7 @@ def _ray_grid(values: np.ndarray) -> np.ndarray:
         return hit[1]
     layer = values[:, :, :1]
     flat = bool(np.all(np.abs(values - layer) <= 1e-6))
-    grid = np.ascontiguousarray(layer) if flat else values
+    grid = np.ascontiguousarray(layer if flat else values)
     for k in [k for k, (ref, _) in _GRIDS.items() if ref() is None]:
         del _GRIDS[k]
     _GRIDS[key] = (weakref.ref(values), grid)
@@ -614,15 +611,20 @@ def _trace_layer(
 
 
 @nb.njit(cache=True, parallel=True, fastmath=_FAST)
-def _layer_scan_kernel(
-    flat, nx, ny, nz, origin, spacing, state, cos_k, sin_k, m, max_range, level, eps,
-    max_steps, full, scan,
+def _trace_kernel(
+    values, nz, origin, spacing, state, cos_k, sin_k, m, max_range, level, eps, max_steps,
+    full, scan,
 ):  # fmt: skip
-    """Every agent's scan, ``scan`` (W, A, n_rays) m, on a one-layer grid; ``m`` sectors."""
+    """Every agent's scan, ``scan`` (W, A, n_rays) m, sphere-traced through ``values``:
+    by the SIMD tracer when the grid is one layer (``_ray_grid``), else through the
+    full 3D grid; ``m`` sectors."""
     n_agents = state.shape[1]
     total = state.shape[0] * n_agents
     n = cos_k.shape[0]
     sector = np.arange(n) // (n // m)
+    layer = values.shape[2] == 1
+    flat = values.reshape(-1)
+    nx, ny = values.shape[0], values.shape[1]
     for chunk in nb.prange((total + _AGENTS_PER_CHUNK - 1) // _AGENTS_PER_CHUNK):
         # One statement per array: unpacking a tuple of arrays counts as an alias.
         t = np.empty(n)
@@ -637,43 +639,20 @@ def _layer_scan_kernel(
             w = k // n_agents
             a = k - w * n_agents
             yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
-            _trace_layer(
-                flat, nx, ny, nz, origin, spacing,
-                state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
-                cos_k, sin_k, sector, max_range, level, eps, max_steps, full,
-                scan, w, a, t, t_prev, d_prev, dir_x, dir_y, d, ray, best,
-            )  # fmt: skip
-
-
-@nb.njit(cache=True, parallel=True, fastmath=_FAST)
-def _grid_scan_kernel(
-    values, nz, origin, spacing, state, cos_k, sin_k, m, max_range, level, eps, max_steps,
-    full, scan,
-):  # fmt: skip
-    """Every agent's scan, ``scan`` (W, A, n_rays) m, through a 3D grid; ``m`` sectors."""
-    n_agents = state.shape[1]
-    total = state.shape[0] * n_agents
-    n = cos_k.shape[0]
-    sector = np.arange(n) // (n // m)
-    for chunk in nb.prange((total + _AGENTS_PER_CHUNK - 1) // _AGENTS_PER_CHUNK):
-        # One statement per array: unpacking a tuple of arrays counts as an alias.
-        t_cur = np.empty(n)
-        t_prev = np.empty(n)
-        d_prev = np.empty(n)
-        dir_x = np.empty(n)
-        dir_y = np.empty(n)
-        active = np.empty(n, dtype=np.int64)
-        best = np.empty(m)
-        for k in range(chunk * _AGENTS_PER_CHUNK, min((chunk + 1) * _AGENTS_PER_CHUNK, total)):
-            w = k // n_agents
-            a = k - w * n_agents
-            yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
-            _scan_one(
-                values, nz, origin, spacing,
-                state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
-                cos_k, sin_k, sector, max_range, level, eps, max_steps, full,
-                scan[w, a], t_cur, t_prev, d_prev, dir_x, dir_y, active, best,
-            )  # fmt: skip
+            if layer:
+                _trace_layer(
+                    flat, nx, ny, nz, origin, spacing,
+                    state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
+                    cos_k, sin_k, sector, max_range, level, eps, max_steps, full,
+                    scan, w, a, t, t_prev, d_prev, dir_x, dir_y, d, ray, best,
+                )  # fmt: skip
+            else:
+                _scan_one(
+                    values, nz, origin, spacing,
+                    state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
+                    cos_k, sin_k, sector, max_range, level, eps, max_steps, full,
+                    scan[w, a], t, t_prev, d_prev, dir_x, dir_y, ray, best,
+                )  # fmt: skip
 
 
 @nb.njit(cache=True, parallel=True, fastmath=_FAST)
