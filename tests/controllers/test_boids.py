@@ -11,9 +11,7 @@ import numpy as np
 import pytest
 
 import swarmkit
-from swarmkit.core.episode import SUCCESS
 from swarmkit.core.errors import ConfigError
-from swarmkit.core.evaluate import rollout
 from swarmkit.core.registry import CONTROLLERS
 from tests.controllers.common import observation
 
@@ -99,26 +97,6 @@ def test_an_uninformed_agent_accelerates_toward_its_informed_neighbours():
     )
     total = sum(boids.rules(obs).values())[0, 0]
     assert total[0] > 3.0  # cohesion 1.5 / s^2 * 3 m toward them
-
-
-@pytest.mark.parametrize("track", ["line", "2"])
-def test_every_one_of_20_seeded_episodes_on_an_empty_track_succeeds(track):
-    env = swarmkit.make_env(
-        [*EMPTY, f"world.track={track}", "env.n_worlds=20", "env.start_jitter=0.1"]
-        + ["reset=start", "seed=1"]
-    )
-    ep = rollout(env, CONTROLLERS.build("boids", {}, "controller", env=env).act)
-    assert (ep.reason == SUCCESS).all(), np.bincount(ep.reason, minlength=6)
-
-
-@pytest.mark.parametrize("track", ["line", "2"])
-def test_an_uninformed_agent_follows_the_flock_through_every_waypoint(track):
-    env = swarmkit.make_env(
-        [*EMPTY, f"world.track={track}", "env.n_worlds=20", "env.start_jitter=0.1"]
-        + ["reset=start", "seed=1", "env.n_agents=3", "env.uninformed=[2]"]
-    )
-    ep = rollout(env, CONTROLLERS.build("boids", {}, "controller", env=env).act)
-    assert (ep.reason == SUCCESS).all(), np.bincount(ep.reason, minlength=6)
 
 
 LIDAR = ["sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]

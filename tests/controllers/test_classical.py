@@ -1,4 +1,5 @@
-"""Both classical controllers fly on every kind of world, with either sensor."""
+"""Both classical controllers fly on every kind of world, with either sensor, and
+through every waypoint of an empty track, with an uninformed agent too."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import numpy as np
 import pytest
 
 import swarmkit
+from swarmkit.core.episode import SUCCESS
+from swarmkit.core.evaluate import rollout
 from swarmkit.core.registry import CONTROLLERS
 
 LIDAR = ["sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
@@ -34,3 +37,18 @@ def test_runs_on_every_world_and_sensor(name, case, mesh_world_overrides):
         obs, _, _, _ = env.step(action)
     assert np.isfinite(env.state).all()
     assert np.linalg.norm(env.positions - start, axis=-1).max() > 0.5  # it flies
+
+
+@pytest.mark.parametrize("name", ["boids", "pacnav"])
+@pytest.mark.parametrize("track", ["line", "2"])
+@pytest.mark.parametrize(
+    "swarm", [[], ["env.n_agents=3", "env.uninformed=[2]"]], ids=["informed", "uninformed"]
+)
+def test_every_one_of_20_seeded_episodes_on_an_empty_track_succeeds(name, track, swarm):
+    # Uninformed: agent 2 sees no waypoint and follows the others through every one.
+    env = swarmkit.make_env(
+        ["world=empty", *LIDAR, f"world.track={track}", "env.n_worlds=20"]
+        + ["env.start_jitter=0.1", "reset=start", "seed=1", *swarm]
+    )
+    ep = rollout(env, CONTROLLERS.build(name, {}, "controller", env=env).act)
+    assert (ep.reason == SUCCESS).all(), np.bincount(ep.reason, minlength=6)

@@ -14,9 +14,7 @@ import pytest
 
 import swarmkit
 from swarmkit.controllers.pacnav import NO_TARGET, _threat, path_persistence, path_similarity
-from swarmkit.core.episode import SUCCESS
 from swarmkit.core.errors import ConfigError
-from swarmkit.core.evaluate import rollout
 from swarmkit.core.registry import CONTROLLERS
 from tests.controllers.common import observation
 
@@ -147,26 +145,6 @@ def test_an_uninformed_agent_moves_toward_the_informed_neighbour_it_follows():
 
 
 # -- flights ------------------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("track", ["line", "2"])
-def test_every_one_of_20_seeded_episodes_on_an_empty_track_succeeds(track):
-    env = swarmkit.make_env(
-        [*EMPTY, f"world.track={track}", "env.n_worlds=20", "env.start_jitter=0.1"]
-        + ["reset=start", "seed=1"]
-    )
-    ep = rollout(env, CONTROLLERS.build("pacnav", {}, "controller", env=env).act)
-    assert (ep.reason == SUCCESS).all(), np.bincount(ep.reason, minlength=6)
-
-
-@pytest.mark.parametrize("track", ["line", "2"])
-def test_an_uninformed_agent_follows_a_leader_through_every_waypoint(track):
-    env = swarmkit.make_env(
-        [*EMPTY, f"world.track={track}", "env.n_worlds=20", "env.start_jitter=0.1"]
-        + ["reset=start", "seed=1", "env.n_agents=3", "env.uninformed=[2]"]
-    )
-    ep = rollout(env, CONTROLLERS.build("pacnav", {}, "controller", env=env).act)
-    assert (ep.reason == SUCCESS).all(), np.bincount(ep.reason, minlength=6)
 
 
 def test_a_bad_parameter_is_refused_at_construction_with_its_name():
