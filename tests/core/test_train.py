@@ -136,13 +136,17 @@ def _run_dir(out) -> Path:
     return Path(line.split(": ", 1)[1])
 
 
+def _train_tiny(tmp_path, total: int, *overrides: str):
+    """The tiny run with a budget of ``total`` steps; asserts that it succeeded."""
+    tiny = [a for a in TINY if not a.startswith("train.total_timesteps")]
+    out = swarmkit("train", *tiny, f"train.total_timesteps={total}", *overrides, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out
+
+
 def test_stop_success_ends_training_at_the_first_good_evaluation(tmp_path):
     # Any evaluation reaches a success rate of 0: training stops at the first, 1024 steps.
-    tiny = [a for a in TINY if not a.startswith("train.total_timesteps")]
-    out = swarmkit(
-        "train", *tiny, "train.total_timesteps=8192", "train.stop_success=0", cwd=tmp_path
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
+    out = _train_tiny(tmp_path, 8192, "train.stop_success=0")
     assert "stopping at 1024 steps: evaluation success" in out.stdout
     run_dir = _run_dir(out)
     assert len((run_dir / "eval_history.jsonl").read_text().splitlines()) == 1
@@ -150,11 +154,7 @@ def test_stop_success_ends_training_at_the_first_good_evaluation(tmp_path):
 
 
 def test_max_minutes_ends_training_on_the_clock(tmp_path):
-    tiny = [a for a in TINY if not a.startswith("train.total_timesteps")]
-    out = swarmkit(
-        "train", *tiny, "train.total_timesteps=100000", "train.max_minutes=0.0001", cwd=tmp_path
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
+    out = _train_tiny(tmp_path, 100000, "train.max_minutes=0.0001")
     assert "min of wall-clock time reached train.max_minutes=0.0001" in out.stdout
     assert _trained_steps(_run_dir(out)) < 100000
 
