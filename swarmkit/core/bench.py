@@ -460,40 +460,36 @@ def per_agent_arrays(env: Any) -> dict[str, int]:
 
 def bench_memory(overrides: Sequence[str], report: Report) -> None:
     """Bytes per agent for each sensor; with checkpoint resets, also with shared buffers."""
+    for sensor in SENSORS:
+        try:
+            cfg = sim_config(sensor, 4096, overrides)
+        except ConfigError as exc:
+            if not overrides:
+                raise
+            report.memory.append({"sensor": sensor, "skipped": str(exc)})
+            continue
+        report.memory.append(_memory_row(sensor, cfg, ""))
+        reset = cfg["reset"]
+        if reset.get("name") == "checkpoint" and not reset.get("shared", False):
+            shared = sim_config(sensor, 4096, [*overrides, "reset.shared=true"])
+            report.memory.append(_memory_row(sensor, shared, "shared"))
+
+
+def _memory_row(sensor: str, cfg: dict[str, Any], label: str) -> dict[str, Any]:
     from swarmkit.core.env import SwarmVecEnv
 
-    for sensor in SENSORS:
-        variants: list[tuple[str, list[str]]] = [("", [])]
-        while variants:
-            label, extra = variants.pop(0)
-            try:
-                cfg = sim_config(sensor, 4096, [*overrides, *extra])
-            except ConfigError as exc:
-                if not overrides:
-                    raise
-                report.memory.append({"sensor": sensor, "skipped": str(exc)})
-                break
-            env = SwarmVecEnv(cfg)
-            reset = env.reset_strategy.plugin_name
-            if reset == "checkpoint" and not label and not cfg["reset"].get("shared", False):
-                variants.append(("shared", ["reset.shared=true"]))
-            # One observation fills the sensor's lazily sized buffers.
-            env.step_arrays(np.zeros((env.num_envs, env.action_space.shape[0])))
-            arrays = per_agent_arrays(env)
-            total = sum(arrays.values())
-            report.memory.append(
-                {
-                    "sensor": sensor,
-                    "reset": reset + (f", {label}" if label else ""),
-                    "agents": env.num_envs,
-                    "bytes_per_agent": total / env.num_envs,
-                    "by_array": {
-                        k: v / env.num_envs
-                        for k, v in sorted(arrays.items(), key=lambda kv: -kv[1])
-                    },
-                    "world_grid_bytes": env.world.esdf.values.nbytes,
-                }
-            )
+    env = SwarmVecEnv(cfg)
+    # One observation fills the sensor's lazily sized buffers.
+    env.step_arrays(np.zeros((env.num_envs, env.action_space.shape[0])))
+    arrays = per_agent_arrays(env)
+    return {
+        "sensor": sensor,
+        "reset": env.reset_strategy.plugin_name + (f", {label}" if label else ""),
+        "agents": env.num_envs,
+        "bytes_per_agent": sum(arrays.values()) / env.num_envs,
+        "by_array": {k: v / env.num_envs for k, v in sorted(arrays.items(), key=lambda kv: -kv[1])},
+        "world_grid_bytes": env.world.esdf.values.nbytes,
+    }
 
 
 # -- machine -------------------------------------------------------------------------
