@@ -33,6 +33,8 @@ train:
   record_every: 50     # policy updates between recorded evaluation flights (0: never)
   stop_success: null   # stop once a deterministic evaluation reaches this success rate
   max_minutes: null    # stop after this much wall-clock time (the LR schedule still spans total_timesteps)
+  select_top: 3        # models of the best evaluations flown again when training ends (0: none)
+  select_episodes: 100 # episodes each of them and the final model fly then; the best becomes best/
 
 resume: null           # `swarmkit train resume=<run dir>` continues a run
 run: null              # `swarmkit eval run=<run dir>` evaluates a run's policy

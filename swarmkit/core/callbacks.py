@@ -13,6 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from swarmkit.core.env import SwarmVecEnv
 from swarmkit.core.episode import END_REASONS, RUNNING
+from swarmkit.core.selection import Candidates, score
 
 
 def swarm_env(vec_env) -> SwarmVecEnv:
@@ -61,7 +62,9 @@ class Evaluator(BaseCallback):
 
     Deterministic evaluation of a shared policy can collapse where the stochastic one
     succeeds (every agent aiming at the same point), and PPO's success can drop sharply
-    between updates, so the model kept for use is the best evaluated one, not the last.
+    between updates, so the model kept for use is the best evaluated one, not the last;
+    the models of the ``keep_top`` best evaluations are kept as candidates for the
+    selection at the end of training (:mod:`swarmkit.core.selection`).
     With ``stop_success``, training stops after the first evaluation whose success rate
     reaches it.
     """
@@ -73,8 +76,10 @@ class Evaluator(BaseCallback):
         every: int,
         plot_every: int,
         stop_success: float | None = None,
+        keep_top: int = 0,
     ) -> None:
         super().__init__()
+        self.candidates = Candidates(run_dir, keep_top)
         self.stop_success = stop_success
         self.eval_env = eval_env
         self.run_dir = Path(run_dir)
@@ -86,7 +91,7 @@ class Evaluator(BaseCallback):
         best_file = self.run_dir / "best" / "metrics.json"
         if best_file.exists():
             m = json.loads(best_file.read_text())
-            self.best = (m["success_rate"], m["track_fraction"])
+            self.best = score(m)
 
     def _on_training_start(self) -> None:
         self.next_at = (self.num_timesteps // self.every + 1) * self.every
@@ -140,18 +145,21 @@ class Evaluator(BaseCallback):
                 plots / f"paths_{self.num_timesteps:012d}.png",
                 title=f"{self.num_timesteps:,} steps: {END_REASONS[ep.reason[0]]}",
             )
-        score = (m["success_rate"], m["track_fraction"])
-        if score > self.best:
-            self.best = score
+        if score(m) > self.best:
+            self.best = score(m)
             best = self.run_dir / "best"
             best.mkdir(exist_ok=True)
-            self.model.save(str(best / "model.zip"))
-            venv = self.model.get_env()
-            if hasattr(venv, "save"):
-                venv.save(str(best / "vecnormalize.pkl"))
+            self._save(best)
             (best / "metrics.json").write_text(json.dumps(m, indent=2))
+        self.candidates.offer(m, self._save)
         self.last = m
         return m
+
+    def _save(self, folder: Path) -> None:
+        self.model.save(str(folder / "model.zip"))
+        venv = self.model.get_env()
+        if hasattr(venv, "save"):
+            venv.save(str(folder / "vecnormalize.pkl"))
 
 
 class WallClockLimit(BaseCallback):

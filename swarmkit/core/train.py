@@ -74,6 +74,8 @@ class TrainParams:
     record_every: int = 50  # policy updates between recorded evaluation flights (0: never)
     stop_success: float | None = None  # stop once an evaluation reaches this success (null: never)
     max_minutes: float | None = None  # stop after this much wall-clock time (null: never)
+    select_top: int = 3  # best evaluations whose models are flown again at the end (0: none)
+    select_episodes: int = 100  # episodes each of them (and the final model) flies then
 
     def __post_init__(self) -> None:
         require(
@@ -81,6 +83,13 @@ class TrainParams:
         )
         require(self.eval_episodes >= 1, "eval_episodes", self.eval_episodes, "must be at least 1")
         require(self.threads >= 1, "threads", self.threads, "must be at least 1")
+        require(self.select_top >= 0, "select_top", self.select_top, "must be 0 (off) or more")
+        require(
+            1 <= self.select_episodes <= 4096,
+            "select_episodes",
+            self.select_episodes,
+            "an integer from 1 to 4096",
+        )
         require(
             self.stop_success is None or 0.0 <= self.stop_success <= 1.0,
             "stop_success",
@@ -203,6 +212,7 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
                 tp.eval_every,
                 tp.plot_every,
                 stop_success=tp.stop_success,
+                keep_top=tp.select_top,
             )
         )
     if tp.max_minutes is not None:
@@ -236,6 +246,10 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     final.mkdir(parents=True, exist_ok=True)
     model.save(str(final / "model.zip"))
     venv.save(str(final / "vecnormalize.pkl"))
+    if tp.eval_every > 0 and tp.select_top > 0:
+        from swarmkit.core.selection import select
+
+        select(run_dir, plain, tp.select_episodes, final)
     return final / "model.zip"
 
 

@@ -21,6 +21,7 @@ TINY = [
     "train.eval_every=1024",
     "train.eval_episodes=4",
     "train.checkpoint_every=1024",
+    "train.select_episodes=6",
     "train.progress=false",
 ]
 
@@ -55,6 +56,14 @@ def test_train_writes_config_checkpoints_logs_and_plots(run_dir):
     assert len(list((run_dir / "recordings").glob("flight_*.rrd"))) >= 2
     history = [json.loads(ln) for ln in (run_dir / "eval_history.jsonl").read_text().splitlines()]
     assert len(history) == 2 and all(h["episodes"] == 4 for h in history)
+    # Both evaluated models were candidates; the final one is the second of them, so the
+    # selection flew two models on 6 fresh episodes and best/ holds the better one.
+    selection = json.loads((run_dir / "selection.json").read_text())
+    assert selection["episodes"] == 6 and len(selection["options"]) == 2
+    assert sorted(o["timesteps"] for o in selection["options"]) == [1024, 2048]
+    best = json.loads((run_dir / "best" / "metrics.json").read_text())
+    assert best["episodes"] == 6 and best["selected_from"] == selection["chosen"]
+    assert best["success_rate"] == max(o["success_rate"] for o in selection["options"])
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     acc = EventAccumulator(str(next((run_dir / "tb").iterdir())))
@@ -86,6 +95,7 @@ def test_resume_continues_the_step_count(run_dir):
         "vecnormalize.pkl",
         "eval_history.jsonl",
         "metrics.json",
+        "selection.json",
         "train.log",
     }
     assert (run_dir / ".hydra" / "overrides.yaml").read_text().count("resume=") == 0
@@ -164,6 +174,8 @@ def test_max_minutes_ends_training_on_the_clock(tmp_path):
     [
         ("train.stop_success=1.5", "train.stop_success=1.5: a success rate in [0, 1] or null"),
         ("train.max_minutes=0", "train.max_minutes=0"),
+        ("train.select_top=-1", "train.select_top=-1: must be 0 (off) or more"),
+        ("train.select_episodes=0", "train.select_episodes=0: an integer from 1 to 4096"),
     ],
 )
 def test_bad_stopping_rules_are_refused(tmp_path, override, message):

@@ -1,0 +1,151 @@
+"""Which model a run keeps: the best few periodic evaluations, flown again on fresh episodes.
+
+Periodic evaluations are short (``train.eval_episodes``, 32 by default) and PPO's
+deterministic success swings by tens of points between neighbouring evaluations, so the
+single best of them is partly luck: a model that scored 32 of 32 may fly 84 of 100. The
+evaluator therefore keeps the models of the ``train.select_top`` best evaluations in
+``candidates/``; when training ends, each of them and the final model fly
+``train.select_episodes`` episodes and the best of those becomes ``best/``. The
+selection episodes are seeded apart from both the periodic evaluations and ``swarmkit
+eval``'s default episodes, so an evaluation with the latter is not the data the model
+was picked on.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+SELECTION_SEED_OFFSET = 20_000  # periodic evaluations use seed + 10000, `swarmkit eval` the seed
+
+
+def score(metrics: dict[str, Any]) -> tuple[float, float]:
+    """What ranks two evaluations: success rate, then the mean fraction of the track flown."""
+    return (float(metrics["success_rate"]), float(metrics["track_fraction"]))
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A saved model: where it is, its training steps and the evaluation that ranked it."""
+
+    path: Path  # folder with model.zip and, with normalization, vecnormalize.pkl
+    timesteps: int
+    metrics: dict[str, Any]
+
+
+class Candidates:
+    """The models of the ``keep`` best periodic evaluations, in ``run_dir/candidates/``.
+
+    The folder is the whole state (one subfolder per model, named by its step count, with
+    the evaluation's ``metrics.json``), so a resumed run goes on with the candidates of
+    its first launch.
+    """
+
+    def __init__(self, run_dir: Path, keep: int) -> None:
+        self.root = Path(run_dir) / "candidates"
+        self.keep = int(keep)
+
+    def all(self) -> list[Candidate]:
+        """Every saved candidate, best first (later models first among equal scores)."""
+        found = []
+        for m in self.root.glob("*/metrics.json") if self.root.is_dir() else []:
+            metrics = json.loads(m.read_text())
+            found.append(Candidate(m.parent, int(metrics["timesteps"]), metrics))
+        return sorted(found, key=lambda c: (score(c.metrics), c.timesteps), reverse=True)
+
+    def offer(self, metrics: dict[str, Any], save) -> bool:
+        """Keep the model just evaluated if it ranks among the ``keep`` best.
+
+        ``save(folder)`` writes the model (and its normalization statistics) into
+        ``folder``; it is only called when the model is kept. Returns whether it was.
+        """
+        if self.keep < 1:
+            return False
+        current = self.all()
+        new = (score(metrics), int(metrics["timesteps"]))
+        if len(current) >= self.keep and new <= (
+            score(current[-1].metrics),
+            current[-1].timesteps,
+        ):
+            return False
+        folder = self.root / f"{int(metrics['timesteps']):012d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        save(folder)
+        (folder / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        for dropped in self.all()[self.keep :]:
+            shutil.rmtree(dropped.path)
+        return True
+
+
+def select(
+    run_dir: Path, plain: dict[str, Any], episodes: int, final: Path | None
+) -> dict[str, Any] | None:
+    """Fly every candidate and the ``final`` model folder on ``episodes`` selection
+    episodes; copy the best into ``best/`` and write ``selection.json``.
+
+    Returns the selection's record, or None when there was nothing to choose from.
+    """
+    from swarmkit.core.env import SwarmVecEnv
+    from swarmkit.core.evaluate import rollout, summarize
+    from swarmkit.core.runs import load_policy
+
+    run_dir = Path(run_dir)
+    options = [
+        (f"candidate {c.timesteps}", c.path, c.timesteps, c.metrics)
+        for c in Candidates(run_dir, 0).all()
+    ]
+    if final is not None and (final / "model.zip").exists():
+        from stable_baselines3 import PPO
+
+        steps = int(PPO.load(str(final / "model.zip"), device="cpu").num_timesteps)
+        if all(steps != o[2] for o in options):
+            options.append(("final", final, steps, None))
+    if not options:
+        return None
+    cfg = dict(plain)
+    cfg["env"] = {**plain["env"], "n_worlds": int(episodes)}
+    cfg["reset"] = {"name": "start"}
+    cfg["seed"] = int(plain.get("seed", 0)) + SELECTION_SEED_OFFSET
+    env = SwarmVecEnv(cfg)
+    flown = []
+    for label, folder, steps, periodic in options:
+        act, _, _ = load_policy(run_dir, str(folder / "model.zip"), env)
+        m = summarize(rollout(env, act), env)
+        m["timesteps"] = steps
+        flown.append((label, folder, m, periodic))
+        print(
+            f"selection: {label} ({steps:,} steps): success {m['success_rate']:.3f}, "
+            f"track fraction {m['track_fraction']:.3f} over {episodes} episodes"
+        )
+    label, folder, best, _ = max(flown, key=lambda f: (score(f[2]), f[2]["timesteps"]))
+    out = run_dir / "best"
+    out.mkdir(exist_ok=True)
+    for name in ("model.zip", "vecnormalize.pkl"):
+        if (folder / name).exists():
+            shutil.copyfile(folder / name, out / name)
+        else:
+            (out / name).unlink(missing_ok=True)
+    best = {**best, "selected_on_episodes": int(episodes), "selected_from": label}
+    (out / "metrics.json").write_text(json.dumps(best, indent=2))
+    record = {
+        "episodes": int(episodes),
+        "seed": cfg["seed"],
+        "chosen": label,
+        "options": [
+            {
+                "label": lab,
+                "timesteps": m["timesteps"],
+                "success_rate": m["success_rate"],
+                "track_fraction": m["track_fraction"],
+                "end_reasons": m["end_reasons"],
+                "periodic_success_rate": p["success_rate"] if p else None,
+            }
+            for lab, _, m, p in flown
+        ],
+    }
+    (run_dir / "selection.json").write_text(json.dumps(record, indent=2))
+    print(f"selection: best/ is now the {label} model ({best['success_rate']:.3f})")
+    return record
