@@ -3,7 +3,8 @@
 The ``reward`` config is a mapping ``{term name: {weight, term?, **params}}``; the
 plugin defaults to the term's name (``term:`` picks another). Zero weights are skipped.
 Each step's weighted value of every term is kept so training can log its mean as
-``reward/<term>``.
+``reward/<term>``. When every term is one of ``swarmkit.rewards``, all are computed,
+weighed and summed in one pass (:mod:`swarmkit.rewards.fused`), with the same values.
 """
 
 from __future__ import annotations
@@ -44,14 +45,75 @@ class RewardManager:
             self.terms.append(term)
         self._weights = np.array(self.weights, dtype=np.float64)
         self._values: np.ndarray | None = None
+        self._points_from: Any = None
+        self._fused = self._fused_plan()
+        self._no_points = np.zeros((1, 1, 1, 3))
+
+    def _fused_plan(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Codes and parameters of the fused pass, or None when a term is not built in."""
+        from swarmkit.rewards.base import FusedKind
+
+        plans = []
+        for term in self.terms:
+            plan = term.fused() if type(term).__module__.startswith("swarmkit.rewards.") else None
+            if plan is None:
+                return None
+            plans.append(plan)
+        if not plans:
+            return None
+        kinds = np.array([k for k, _ in plans], dtype=np.int64)
+        params = np.zeros((len(plans), FusedKind.MAX_PARAMS))
+        for i, (_, values) in enumerate(plans):
+            params[i, : len(values)] = values
+        # The LiDAR variant of obstacle avoidance reads its sensor's sector points.
+        self._points_from = next(
+            (t for t, k in zip(self.terms, kinds) if k == FusedKind.OBSTACLE_LIDAR), None
+        )
+        return kinds, params
+
+    @property
+    def fused(self) -> bool:
+        """Whether the terms are computed in one fused pass."""
+        return self._fused is not None
 
     def compute(self, ctx: Any, out: np.ndarray) -> None:
         """Write the weighted sum of all terms into ``out`` (W, A)."""
         if self._values is None or self._values.shape[1:] != out.shape:
             self._values = np.zeros((len(self.terms), *out.shape))
+        if self._fused is not None:
+            self._compute_fused(ctx, out)
+            return
         for term, values in zip(self.terms, self._values):
             term.compute(ctx, values)
         _weigh_and_sum(self._values, self._weights, out)
+
+    def _compute_fused(self, ctx: Any, out: np.ndarray) -> None:
+        from swarmkit.rewards.fused import fused_rewards
+
+        points = self._no_points
+        if self._points_from is not None:
+            sensor = ctx.sensor if ctx.sensor is not None else self._points_from.sensor
+            points = np.asarray(sensor.sector_points, dtype=np.float64)
+        kinds, params = self._fused
+        fused_rewards(
+            kinds,
+            params,
+            self._weights,
+            ctx.position,
+            ctx.prev_position,
+            ctx.velocity,
+            ctx.omega,
+            ctx.target,
+            ctx.target_radius,
+            ctx.active,
+            ctx.passed,
+            ctx.pass_point,
+            ctx.collided,
+            ctx.esdf,
+            points,
+            self._values,
+            out,
+        )
 
     def last_terms(self) -> dict[str, np.ndarray]:
         """The weighted value of each term in the last step, (W, A) arrays."""

@@ -8,18 +8,24 @@ import numba as nb
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm, StepContext
+from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+
+
+@nb.njit(cache=True, inline="always")
+def angular_velocity_value(omega, w, a):
+    """|omega| of agent ``a`` of world ``w`` (eq. 4.10, unweighted)."""
+    o0 = omega[w, a, 0]
+    o1 = omega[w, a, 1]
+    o2 = omega[w, a, 2]
+    # The norm is frame-independent, so the body-frame rate serves.
+    return np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
 
 
 @nb.njit(cache=True, parallel=True)
 def _angular_velocity_kernel(omega, out):
     for w in nb.prange(out.shape[0]):
         for a in range(out.shape[1]):
-            o0 = omega[w, a, 0]
-            o1 = omega[w, a, 1]
-            o2 = omega[w, a, 2]
-            # eq. 4.10; the norm is frame-independent, so the body-frame rate serves.
-            out[w, a] = np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+            out[w, a] = angular_velocity_value(omega, w, a)
 
 
 @REWARDS.register("angular_velocity")
@@ -29,6 +35,9 @@ class AngularVelocity(RewardTerm):
     @dataclass
     class Params:
         pass
+
+    def fused(self) -> tuple[int, tuple[float, ...]]:
+        return FusedKind.ANGULAR_VELOCITY, ()
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _angular_velocity_kernel(ctx.omega, out)

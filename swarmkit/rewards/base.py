@@ -149,6 +149,16 @@ class RewardTerm(abc.ABC):
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         """Write the unweighted per-agent value of this term into ``out`` (W, A)."""
 
+    def fused(self) -> tuple[int, tuple[float, ...]] | None:
+        """The term's code and parameters in :mod:`swarmkit.rewards.fused`, or None.
+
+        The terms of ``swarmkit.rewards`` evaluate their per-agent functions there, all
+        in one pass over the agents, when every configured term can; the pass gives
+        bit-identical values to ``compute``. Other plugins keep None and are computed
+        term by term.
+        """
+        return None
+
     def __repr__(self) -> str:
         fields = ", ".join(
             f"{f.name}={getattr(self.params, f.name)!r}" for f in dataclasses.fields(self.params)
@@ -156,7 +166,33 @@ class RewardTerm(abc.ABC):
         return f"{type(self).__name__}({fields})"
 
 
+class FusedKind:
+    """Codes of the built-in terms in the fused reward pass (:mod:`swarmkit.rewards.fused`)."""
+
+    PROGRESS = 1
+    COLLIDE = 2
+    PASS_GOAL = 3
+    OBSTACLE_ESDF = 4
+    OBSTACLE_LIDAR = 5
+    SEPARATION = 6
+    COHESION = 7
+    VELOCITY = 8
+    VELOCITY_ALIGNMENT = 9
+    ANGULAR_VELOCITY = 10
+    MAX_PARAMS = 5  # parameters of the term that takes most
+
+
 # -- kernels shared by several terms ---------------------------------------------------
+
+
+@nb.njit(cache=True, inline="always")
+def deviation_value(x, s0, s1, s2, inv, w, j):
+    """``|x[w, j] - (s - x[w, j]) * inv|``: agent ``j`` against the mean of the others,
+    given the sum ``s`` of ``x`` over the world's agents and ``inv = 1 / (n - 1)``."""
+    d0 = x[w, j, 0] - (s0 - x[w, j, 0]) * inv
+    d1 = x[w, j, 1] - (s1 - x[w, j, 1]) * inv
+    d2 = x[w, j, 2] - (s2 - x[w, j, 2]) * inv
+    return np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -178,7 +214,4 @@ def _deviation_from_others_mean(x: np.ndarray, out: np.ndarray) -> None:
             s2 += x[w, i, 2]
         inv = 1.0 / (n_agents - 1)
         for j in range(n_agents):
-            d0 = x[w, j, 0] - (s0 - x[w, j, 0]) * inv
-            d1 = x[w, j, 1] - (s1 - x[w, j, 1]) * inv
-            d2 = x[w, j, 2] - (s2 - x[w, j, 2]) * inv
-            out[w, j] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            out[w, j] = deviation_value(x, s0, s1, s2, inv, w, j)

@@ -7,7 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm, StepContext, _deviation_from_others_mean
+from swarmkit.rewards.base import (
+    FusedKind,
+    RewardTerm,
+    StepContext,
+    _deviation_from_others_mean,
+)
 
 
 @REWARDS.register("cohesion")
@@ -17,6 +22,9 @@ class Cohesion(RewardTerm):
     @dataclass
     class Params:
         pass
+
+    def fused(self) -> tuple[int, tuple[float, ...]]:
+        return FusedKind.COHESION, ()
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _deviation_from_others_mean(ctx.position, out)  # eq. 4.12

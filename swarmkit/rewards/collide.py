@@ -8,18 +8,26 @@ import numba as nb
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm, StepContext
+from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+
+
+@nb.njit(cache=True, inline="always")
+def collide_value(collided, shared, w, a):
+    """1 if agent ``a`` of world ``w`` collided (with ``shared``: if any agent did), else 0."""
+    if collided[w, a]:
+        return 1.0
+    if shared:
+        for i in range(collided.shape[1]):
+            if collided[w, i]:
+                return 1.0
+    return 0.0
 
 
 @nb.njit(cache=True, parallel=True)
 def _collide_kernel(collided, shared, out):
     for w in nb.prange(out.shape[0]):
-        any_hit = False
-        if shared:
-            for a in range(out.shape[1]):
-                any_hit = any_hit or collided[w, a]
         for a in range(out.shape[1]):
-            out[w, a] = 1.0 if (collided[w, a] or any_hit) else 0.0
+            out[w, a] = collide_value(collided, shared, w, a)
 
 
 @REWARDS.register("collide")
@@ -33,6 +41,9 @@ class Collide(RewardTerm):
     @dataclass
     class Params:
         shared: bool = False  # penalise the whole world's swarm for any collision, true/false
+
+    def fused(self) -> tuple[int, tuple[float, ...]]:
+        return FusedKind.COLLIDE, (float(bool(self.params.shared)),)
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _collide_kernel(ctx.collided, bool(self.params.shared), out)

@@ -14,36 +14,48 @@ import numpy as np
 
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm, StepContext
+from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+
+
+@nb.njit(cache=True, inline="always")
+def esdf_value(esdf, distance, w, a):
+    """eq. 4.7 for agent ``a`` of world ``w`` (unweighted)."""
+    # The ESDF is measured from the agent's centre, so contact happens at esdf =
+    # agent_radius and the penalty keeps growing inside an obstacle.
+    return max(0.0, distance - esdf[w, a])
+
+
+@nb.njit(cache=True, inline="always")
+def lidar_value(sector_points, velocity, w, a):
+    """eq. 4.8 for agent ``a`` of world ``w`` (unweighted)."""
+    total = 0.0
+    for s in range(sector_points.shape[2]):
+        p0 = sector_points[w, a, s, 0]
+        p1 = sector_points[w, a, s, 1]
+        p2 = sector_points[w, a, s, 2]
+        # A sector without a return (NaN or inf from the sensor) has nothing to avoid; a
+        # zero vector contributes 0 on its own.
+        if not (np.isfinite(p0) and np.isfinite(p1) and np.isfinite(p2)):
+            continue
+        closing = p0 * velocity[w, a, 0] + p1 * velocity[w, a, 1] + p2 * velocity[w, a, 2]
+        # Only points the agent moves toward count, weighted most near 1 m.
+        if closing > 0.0:
+            total += closing / (1.0 + p0 * p0 + p1 * p1 + p2 * p2)
+    return total
 
 
 @nb.njit(cache=True, parallel=True)
 def _esdf_kernel(esdf, distance, out):
     for w in nb.prange(out.shape[0]):
         for a in range(out.shape[1]):
-            # eq. 4.7; the ESDF is measured from the agent's centre, so contact happens at
-            # esdf = agent_radius and the penalty keeps growing inside an obstacle.
-            out[w, a] = max(0.0, distance - esdf[w, a])
+            out[w, a] = esdf_value(esdf, distance, w, a)
 
 
 @nb.njit(cache=True, parallel=True)
 def _lidar_kernel(sector_points, velocity, out):
     for w in nb.prange(out.shape[0]):
         for a in range(out.shape[1]):
-            total = 0.0
-            for s in range(sector_points.shape[2]):
-                p0 = sector_points[w, a, s, 0]
-                p1 = sector_points[w, a, s, 1]
-                p2 = sector_points[w, a, s, 2]
-                # A sector without a return (NaN or inf from the sensor) has nothing to
-                # avoid; a zero vector contributes 0 on its own.
-                if not (np.isfinite(p0) and np.isfinite(p1) and np.isfinite(p2)):
-                    continue
-                closing = p0 * velocity[w, a, 0] + p1 * velocity[w, a, 1] + p2 * velocity[w, a, 2]
-                # eq. 4.8: only points the agent moves toward count, weighted most near 1 m.
-                if closing > 0.0:
-                    total += closing / (1.0 + p0 * p0 + p1 * p1 + p2 * p2)
-            out[w, a] = total
+            out[w, a] = lidar_value(sector_points, velocity, w, a)
 
 
 @REWARDS.register("obstacle_avoidance")
@@ -70,6 +82,11 @@ class ObstacleAvoidance(RewardTerm):
                 f"sector_points, got {type(self.sensor).__name__}; use sensor=lidar, "
                 "or variant=esdf with a full-state sensor",
             )
+
+    def fused(self) -> tuple[int, tuple[float, ...]]:
+        if self.params.variant == "esdf":
+            return FusedKind.OBSTACLE_ESDF, (float(self.params.distance),)
+        return FusedKind.OBSTACLE_LIDAR, ()
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         if self.params.variant == "esdf":

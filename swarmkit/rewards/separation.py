@@ -14,28 +14,33 @@ import numpy as np
 
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm, StepContext
+from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+
+
+@nb.njit(cache=True, inline="always")
+def separation_value(position, distance, clearance, vertical_scale, w, j):
+    """eq. 4.11 for agent ``j`` of world ``w`` (unweighted)."""
+    inv_span = 1.0 / (distance - clearance)
+    total = 0.0
+    for i in range(position.shape[1]):
+        if i == j:
+            continue
+        dx = position[w, i, 0] - position[w, j, 0]
+        dy = position[w, i, 1] - position[w, j, 1]
+        dz = (position[w, i, 2] - position[w, j, 2]) * vertical_scale
+        # eq. 4.11's norm sqrt([1 1 1/4] . dp) read as sqrt(dx^2 + dy^2 + dz^2 / 4).
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if d < distance:
+            # eq. 4.11 without r_psi_s: 1 at the clearance c, 0 at d_s.
+            total += (distance - d) * inv_span
+    return total
 
 
 @nb.njit(cache=True, parallel=True)
 def _separation_kernel(position, distance, clearance, vertical_scale, out):
-    n_agents = position.shape[1]
-    inv_span = 1.0 / (distance - clearance)
     for w in nb.prange(position.shape[0]):
-        for j in range(n_agents):
-            total = 0.0
-            for i in range(n_agents):
-                if i == j:
-                    continue
-                dx = position[w, i, 0] - position[w, j, 0]
-                dy = position[w, i, 1] - position[w, j, 1]
-                dz = (position[w, i, 2] - position[w, j, 2]) * vertical_scale
-                # eq. 4.11's norm sqrt([1 1 1/4] . dp) read as sqrt(dx^2 + dy^2 + dz^2 / 4).
-                d = np.sqrt(dx * dx + dy * dy + dz * dz)
-                if d < distance:
-                    # eq. 4.11 without r_psi_s: 1 at the clearance c, 0 at d_s.
-                    total += (distance - d) * inv_span
-            out[w, j] = total
+        for j in range(position.shape[1]):
+            out[w, j] = separation_value(position, distance, clearance, vertical_scale, w, j)
 
 
 @REWARDS.register("separation")
@@ -75,6 +80,10 @@ class Separation(RewardTerm):
                 f"a distance > the clearance c = 2 x agent_radius = {self.clearance:g} m "
                 "(eq. 4.11 needs d_s > c)",
             )
+
+    def fused(self) -> tuple[int, tuple[float, ...]]:
+        p = self.params
+        return FusedKind.SEPARATION, (p.distance, self.clearance, p.vertical_scale)
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         p = self.params

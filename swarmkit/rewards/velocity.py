@@ -13,29 +13,34 @@ import numpy as np
 
 from swarmkit.core.errors import require
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm, StepContext
+from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+
+
+@nb.njit(cache=True, inline="always")
+def velocity_value(velocity, v_min, v_max, low_base, high_base, cap, w, a):
+    """eq. 4.9 for agent ``a`` of world ``w`` (unweighted)."""
+    v0 = velocity[w, a, 0]
+    v1 = velocity[w, a, 1]
+    v2 = velocity[w, a, 2]
+    speed = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    # eq. 4.9 read as r * (20^(v_min - |v|) - 1): the printed r * 20^(...) - 1 would jump
+    # at both band edges and turn positive for small r.
+    if speed < v_min:
+        value = low_base ** (v_min - speed) - 1.0
+    elif speed > v_max:
+        value = high_base ** (speed - v_max) - 1.0
+    else:
+        value = 0.0
+    # The exponential grows without bound (10^3.5 at 5 m/s): past the cap, ending the
+    # episode by crashing would pay better than slowing down.
+    return cap if value > cap else value
 
 
 @nb.njit(cache=True, parallel=True)
 def _velocity_kernel(velocity, v_min, v_max, low_base, high_base, cap, out):
     for w in nb.prange(out.shape[0]):
         for a in range(out.shape[1]):
-            v0 = velocity[w, a, 0]
-            v1 = velocity[w, a, 1]
-            v2 = velocity[w, a, 2]
-            speed = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-            # eq. 4.9 read as r * (20^(v_min - |v|) - 1): the printed r * 20^(...) - 1
-            # would jump at both band edges and turn positive for small r.
-            if speed < v_min:
-                out[w, a] = low_base ** (v_min - speed) - 1.0
-            elif speed > v_max:
-                out[w, a] = high_base ** (speed - v_max) - 1.0
-            else:
-                out[w, a] = 0.0
-            # The exponential grows without bound (10^3.5 at 5 m/s): past the cap, ending
-            # the episode by crashing would pay better than slowing down.
-            if out[w, a] > cap:
-                out[w, a] = cap
+            out[w, a] = velocity_value(velocity, v_min, v_max, low_base, high_base, cap, w, a)
 
 
 @REWARDS.register("velocity")
@@ -57,6 +62,11 @@ class Velocity(RewardTerm):
             require(self.low_base > 1.0, "low_base", self.low_base, "a number > 1")
             require(self.high_base > 1.0, "high_base", self.high_base, "a number > 1")
             require(self.cap is None or self.cap > 0, "cap", self.cap, "a positive number or null")
+
+    def fused(self) -> tuple[int, tuple[float, ...]]:
+        p = self.params
+        cap = np.inf if p.cap is None else float(p.cap)
+        return FusedKind.VELOCITY, (p.v_min, p.v_max, p.low_base, p.high_base, cap)
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         p = self.params

@@ -7,7 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm, StepContext, _deviation_from_others_mean
+from swarmkit.rewards.base import (
+    FusedKind,
+    RewardTerm,
+    StepContext,
+    _deviation_from_others_mean,
+)
 
 
 @REWARDS.register("velocity_alignment")
@@ -17,6 +22,9 @@ class VelocityAlignment(RewardTerm):
     @dataclass
     class Params:
         pass
+
+    def fused(self) -> tuple[int, tuple[float, ...]]:
+        return FusedKind.VELOCITY_ALIGNMENT, ()
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _deviation_from_others_mean(ctx.velocity, out)  # eq. 4.13
