@@ -281,7 +281,7 @@ class SwarmVecEnv(VecEnv):
         """
         a = self.check_actions(actions)
         W, A = self.n_worlds, self.n_agents
-        self.prev_position[:] = self.state[..., 0:3]
+        _save_positions(self.state, self.prev_position)
         self.dynamics.step(
             self.state.reshape(W * A, -1),
             a.reshape(W * A, -1),
@@ -450,3 +450,13 @@ def _clip_actions(actions, out):
                 return i
             out[i, j] = min(max(v, -1.0), 1.0)
     return -1
+
+
+@nb.njit(cache=True, parallel=True)
+def _save_positions(state, out):
+    """``out[:] = state[..., 0:3]``, in parallel (NumPy's strided copy takes twice as long)."""
+    for w in nb.prange(state.shape[0]):
+        for a in range(state.shape[1]):
+            out[w, a, 0] = state[w, a, 0]
+            out[w, a, 1] = state[w, a, 1]
+            out[w, a, 2] = state[w, a, 2]

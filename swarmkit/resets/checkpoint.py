@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from swarmkit.core.episode import RUNNING
@@ -61,7 +62,7 @@ class Checkpoint(ResetStrategy):
 
     def after_step(self, passed: np.ndarray, reason: np.ndarray) -> None:
         # A state at the moment of a crash or of the end is not worth restarting from.
-        worlds = np.flatnonzero(passed.any(axis=1) & (reason == RUNNING))
+        worlds = _passing_worlds(passed, reason, RUNNING)
         if len(worlds) == 0:
             return
         worlds = worlds[self.env.rng.random(len(worlds)) < self.params.p_save]
@@ -107,3 +108,19 @@ class Checkpoint(ResetStrategy):
         entry = (env.rng.random(len(chosen)) * self.count[g, k]).astype(np.int64)
         env.state[chosen] = self.state[g, k, entry]
         env.wp_index[chosen] = self.wp_index[g, k, entry]
+
+
+@nb.njit(cache=True)
+def _passing_worlds(passed, reason, running):
+    """Indices of the worlds still running where some agent passed a waypoint this step."""
+    found = np.empty(passed.shape[0], dtype=np.int64)
+    n = 0
+    for w in range(passed.shape[0]):
+        if reason[w] != running:
+            continue
+        for a in range(passed.shape[1]):
+            if passed[w, a]:
+                found[n] = w
+                n += 1
+                break
+    return found[:n]
