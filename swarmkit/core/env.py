@@ -142,6 +142,7 @@ class SwarmVecEnv(VecEnv):
         self.min_distance = np.zeros(W)
         self.obs = np.zeros((W, A, self.sensor.obs_dim), dtype=np.float32)
         self.reward = np.zeros((W, A))
+        self._all_worlds = np.arange(W, dtype=np.int64)
         self.ctx = StepContext(
             position=self.state[..., 0:3],
             prev_position=self.prev_position,
@@ -231,7 +232,12 @@ class SwarmVecEnv(VecEnv):
         from swarmkit.core.episode import targets_kernel
 
         targets_kernel(
-            self.wp_position, self.wp_radius, self.wp_index, self.next_target, self.target_radius
+            self.wp_position,
+            self.wp_radius,
+            self.wp_index,
+            self._all_worlds if worlds is None else worlds,
+            self.next_target,
+            self.target_radius,
         )
         if worlds is None:
             self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)

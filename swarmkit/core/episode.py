@@ -158,11 +158,12 @@ def episode_kernel(
 
 
 @nb.njit(cache=True, parallel=True)
-def targets_kernel(wp_position, wp_radius, wp_index, target, target_radius):
-    """The waypoint each agent flies to, from its waypoint index (after resets)."""
-    n_worlds, n_agents = wp_index.shape
+def targets_kernel(wp_position, wp_radius, wp_index, worlds, target, target_radius):
+    """The waypoint each agent of ``worlds`` flies to, from its waypoint index (after resets)."""
+    n_agents = wp_index.shape[1]
     n_wp = wp_position.shape[0]
-    for w in nb.prange(n_worlds):
+    for j in nb.prange(worlds.shape[0]):
+        w = worlds[j]
         for a in range(n_agents):
             k = min(wp_index[w, a], n_wp - 1)
             for d in range(3):
