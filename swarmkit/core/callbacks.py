@@ -122,6 +122,8 @@ class Evaluator(BaseCallback):
         from swarmkit.core.evaluate import rollout, summarize
         from swarmkit.core.plots import plot_paths
 
+        # The same episodes at every evaluation, so their scores compare models only.
+        self.eval_env.seed(self.eval_env.seed_value)
         ep = rollout(self.eval_env, self.policy())
         m = summarize(ep, self.eval_env)
         m["timesteps"] = int(self.num_timesteps)

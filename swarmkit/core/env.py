@@ -242,11 +242,9 @@ class SwarmVecEnv(VecEnv):
         if worlds is None:
             self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)
             return
-        obs = self.obs[worlds]
-        self.sensor.observe(
-            self.state[worlds], self.next_target[worlds], self.informed[worlds], obs, rng=self.rng
+        self.sensor.observe_worlds(
+            worlds, self.state, self.next_target, self.informed, self.obs, rng=self.rng
         )
-        self.obs[worlds] = obs
 
     # -- stepping ----------------------------------------------------------------------
     def check_actions(self, actions: np.ndarray) -> np.ndarray:

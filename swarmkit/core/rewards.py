@@ -3,8 +3,9 @@
 The ``reward`` config is a mapping ``{term name: {weight, term?, **params}}``; the
 plugin defaults to the term's name (``term:`` picks another). Zero weights are skipped.
 Each step's weighted value of every term is kept so training can log its mean as
-``reward/<term>``. When every term is one of ``swarmkit.rewards``, all are computed,
-weighed and summed in one pass (:mod:`swarmkit.rewards.fused`), with the same values.
+``reward/<term>``. When every term's class defines both ``compute`` and ``fused`` (the
+built-in ones do), all are computed, weighed and summed in one pass
+(:mod:`swarmkit.rewards.fused`), with the same values.
 """
 
 from __future__ import annotations
@@ -50,12 +51,15 @@ class RewardManager:
         self._no_points = np.zeros((1, 1, 1, 3))
 
     def _fused_plan(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Codes and parameters of the fused pass, or None when a term is not built in."""
+        """Codes and parameters of the fused pass, or None when a term cannot take part."""
         from swarmkit.rewards.base import FusedKind
 
         plans = []
         for term in self.terms:
-            plan = term.fused() if type(term).__module__.startswith("swarmkit.rewards.") else None
+            # Only a class that defines both: a subclass that overrides compute but
+            # inherits fused would otherwise be scored by its parent's formula.
+            own = vars(type(term))
+            plan = term.fused() if "fused" in own and "compute" in own else None
             if plan is None:
                 return None
             plans.append(plan)

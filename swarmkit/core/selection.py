@@ -5,14 +5,15 @@ deterministic success swings by tens of points between neighbouring evaluations,
 single best of them is partly luck: a model that scored 32 of 32 may fly 84 of 100. The
 evaluator therefore keeps the models of the ``train.select_top`` best evaluations in
 ``candidates/``; when training ends, each of them and the final model fly
-``train.select_episodes`` episodes and the best of those becomes ``best/``. The
-selection episodes are seeded apart from both the periodic evaluations and ``swarmkit
-eval``'s default episodes, so an evaluation with the latter is not the data the model
-was picked on.
+``train.select_episodes`` episodes, the same ones for every model, and the best of those
+becomes ``best/``. The selection episodes are seeded apart from both the periodic
+evaluations and ``swarmkit eval``'s default episodes, so an evaluation with the latter
+is not the data the model was picked on.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from dataclasses import dataclass
@@ -71,8 +72,13 @@ class Candidates:
             current[-1].timesteps,
         ):
             return False
-        folder = self.root / f"{int(metrics['timesteps']):012d}"
-        folder.mkdir(parents=True, exist_ok=True)
+        # A resumed run evaluates again at step counts its first launch reached: both
+        # models stay, in folders of their own.
+        name = f"{int(metrics['timesteps']):012d}"
+        folder, n = self.root / name, 1
+        while folder.exists():
+            folder, n = self.root / f"{name}-{n}", n + 1
+        folder.mkdir(parents=True)
         save(folder)
         (folder / "metrics.json").write_text(json.dumps(metrics, indent=2))
         for dropped in self.all()[self.keep :]:
@@ -83,8 +89,9 @@ class Candidates:
 def select(
     run_dir: Path, plain: dict[str, Any], episodes: int, final: Path | None
 ) -> dict[str, Any] | None:
-    """Fly every candidate and the ``final`` model folder on ``episodes`` selection
-    episodes; copy the best into ``best/`` and write ``selection.json``.
+    """Fly every candidate, the ``final`` model folder and a ``best/`` that is neither on
+    the same ``episodes`` selection episodes; make the best of them ``best/`` and write
+    ``selection.json``.
 
     Returns the selection's record, or None when there was nothing to choose from.
     """
@@ -98,11 +105,17 @@ def select(
         for c in Candidates(run_dir, 0).all()
     ]
     if final is not None and (final / "model.zip").exists():
-        from stable_baselines3 import PPO
-
-        steps = int(PPO.load(str(final / "model.zip"), device="cpu").num_timesteps)
-        if all(steps != o[2] for o in options):
-            options.append(("final", final, steps, None))
+        # Flown even when a candidate has its step count: an evaluation on the last step
+        # of a rollout saves the model before that rollout's update.
+        options.append(("final", final, _timesteps(final / "model.zip"), None))
+    best = run_dir / "best"
+    if (best / "model.zip").exists():
+        known = {_digest(o[1] / "model.zip") for o in options}
+        if _digest(best / "model.zip") not in known:
+            # A best/ from before candidates were kept, or from an earlier selection.
+            metrics = best / "metrics.json"
+            periodic = json.loads(metrics.read_text()) if metrics.exists() else None
+            options.append(("previous best", best, _timesteps(best / "model.zip"), periodic))
     if not options:
         return None
     cfg = dict(plain)
@@ -113,6 +126,7 @@ def select(
     flown = []
     for label, folder, steps, periodic in options:
         act, _, _ = load_policy(run_dir, str(folder / "model.zip"), env)
+        env.seed(cfg["seed"])  # the same episodes for every model
         m = summarize(rollout(env, act), env)
         m["timesteps"] = steps
         flown.append((label, folder, m, periodic))
@@ -120,16 +134,9 @@ def select(
             f"selection: {label} ({steps:,} steps): success {m['success_rate']:.3f}, "
             f"track fraction {m['track_fraction']:.3f} over {episodes} episodes"
         )
-    label, folder, best, _ = max(flown, key=lambda f: (score(f[2]), f[2]["timesteps"]))
-    out = run_dir / "best"
-    out.mkdir(exist_ok=True)
-    for name in ("model.zip", "vecnormalize.pkl"):
-        if (folder / name).exists():
-            shutil.copyfile(folder / name, out / name)
-        else:
-            (out / name).unlink(missing_ok=True)
-    best = {**best, "selected_on_episodes": int(episodes), "selected_from": label}
-    (out / "metrics.json").write_text(json.dumps(best, indent=2))
+    label, folder, chosen, _ = max(flown, key=lambda f: (score(f[2]), f[2]["timesteps"]))
+    chosen = {**chosen, "selected_on_episodes": int(episodes), "selected_from": label}
+    _replace_best(run_dir, folder, chosen)
     record = {
         "episodes": int(episodes),
         "seed": cfg["seed"],
@@ -147,5 +154,32 @@ def select(
         ],
     }
     (run_dir / "selection.json").write_text(json.dumps(record, indent=2))
-    print(f"selection: best/ is now the {label} model ({best['success_rate']:.3f})")
+    print(f"selection: best/ is now the {label} model ({chosen['success_rate']:.3f})")
     return record
+
+
+def _timesteps(model: Path) -> int:
+    from stable_baselines3 import PPO
+
+    return int(PPO.load(str(model), device="cpu").num_timesteps)
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _replace_best(run_dir: Path, folder: Path, metrics: dict[str, Any]) -> None:
+    """Make ``best/`` the model in ``folder`` with ``metrics``, never half of two models:
+    it is assembled in ``best.new/`` and swapped in by renames."""
+    best, new, old = run_dir / "best", run_dir / "best.new", run_dir / "best.old"
+    for stale in (new, old):
+        shutil.rmtree(stale, ignore_errors=True)
+    new.mkdir()
+    for name in ("model.zip", "vecnormalize.pkl"):
+        if (folder / name).exists():
+            shutil.copyfile(folder / name, new / name)
+    (new / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    if best.exists():
+        best.rename(old)
+    new.rename(best)
+    shutil.rmtree(old, ignore_errors=True)

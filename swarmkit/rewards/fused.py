@@ -10,6 +10,10 @@ sums them. The values are bit-identical to the term-by-term path.
 
 from __future__ import annotations
 
+import hashlib
+import sys
+from pathlib import Path
+
 import numba as nb
 
 from swarmkit.rewards.angular_velocity import angular_velocity_value
@@ -96,3 +100,41 @@ def fused_rewards(
                 values[t, w, a] = v
                 total += v
             out[w, a] = total
+
+
+def _flush_if_sources_changed() -> None:
+    """Drop the cached machine code of :func:`fused_rewards` when a file it inlines changed.
+
+    Numba's cache only watches the file of the cached function itself, so an edited term
+    would otherwise keep being scored by its old formula here. A digest of the term
+    modules' sources is kept beside the cache; a different digest flushes it.
+    """
+    cache = getattr(fused_rewards, "_cache", None)
+    if cache is None or not hasattr(cache, "flush"):
+        return
+    modules = sorted({fn.py_func.__module__ for fn in _INLINED})
+    digest = hashlib.sha256()
+    for name in modules:
+        digest.update(Path(sys.modules[name].__file__).read_bytes())
+    try:
+        stamp = Path(cache.cache_path) / "fused_rewards.sources"
+        if stamp.exists() and stamp.read_text() == digest.hexdigest():
+            return
+        cache.flush()
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # an unwritable cache is not worth failing an import for
+        pass
+
+
+_INLINED = (
+    angular_velocity_value,
+    deviation_value,
+    collide_value,
+    esdf_value,
+    lidar_value,
+    pass_goal_value,
+    progress_value,
+    separation_value,
+    velocity_value,
+)
+_flush_if_sources_changed()

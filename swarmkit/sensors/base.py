@@ -102,6 +102,25 @@ class Sensor:
     ) -> None:
         raise NotImplementedError
 
+    def observe_worlds(
+        self,
+        worlds: np.ndarray,
+        state: np.ndarray,
+        waypoint: np.ndarray,
+        informed: np.ndarray,
+        out: np.ndarray,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        """Observe only ``worlds`` (indices) of the full arrays, writing their rows of ``out``.
+
+        The env calls this after resets. This default gathers the worlds' rows, observes
+        them and writes the result back; a sensor that keeps per-world buffers of its own
+        overrides it so they keep every world's rows (see the lidar sensor).
+        """
+        obs = out[worlds]
+        self.observe(state[worlds], waypoint[worlds], informed[worlds], obs, rng=rng)
+        out[worlds] = obs
+
     def empty(self, n_worlds: int) -> np.ndarray:
         """A zeroed observation buffer for ``n_worlds`` worlds."""
         return np.zeros((n_worlds, self.n_agents, self.obs_dim), dtype=np.float32)

@@ -139,6 +139,28 @@ class Lidar(Sensor):
         self.sector_ranges = np.zeros((0, self.n_agents, m))
         self.sector_points = np.zeros((0, self.n_agents, m, 3))
 
+    def observe_worlds(
+        self,
+        worlds: np.ndarray,
+        state: np.ndarray,
+        waypoint: np.ndarray,
+        informed: np.ndarray,
+        out: np.ndarray,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        # The scan and sector buffers keep every world: the observed worlds' rows are
+        # computed in buffers of their own and written into them (observing into the
+        # full-size buffers would resize them to the subset, and back at the next step).
+        full = self.scan, self.sector_ranges, self.sector_points
+        try:
+            super().observe_worlds(worlds, state, waypoint, informed, out, rng)
+            part = self.scan, self.sector_ranges, self.sector_points
+        finally:
+            self.scan, self.sector_ranges, self.sector_points = full
+        if full[0].shape[0] == state.shape[0]:
+            for whole, rows in zip(full, part):
+                whole[worlds] = rows
+
     def check_world(self, world: World) -> None:
         if world.esdf.values.ndim != 3 or min(world.esdf.shape) < 2:
             raise ConfigError(

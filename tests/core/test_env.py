@@ -100,9 +100,19 @@ def test_after_a_reset_every_observation_matches_a_fresh_one(sensor):
     for _ in range(60):
         obs, _, dones, _ = env.step(rng.uniform(-1, 1, (env.num_envs, 4)))
         resets += int(dones.any())
+        # The LiDAR's own buffers (scan, sectors) also hold every world's rows, the reset
+        # ones included, as a fresh observation of all worlds gives them.
+        buffers = [
+            getattr(env.sensor, n).copy()
+            for n in ("scan", "sector_ranges", "sector_points")
+            if hasattr(env.sensor, n)
+        ]
         fresh = np.zeros_like(env.obs)
         env.sensor.observe(env.state, env.next_target, env.informed, fresh)
         np.testing.assert_array_equal(obs, fresh.reshape(env.num_envs, -1))
+        for before, name in zip(buffers, ("scan", "sector_ranges", "sector_points")):
+            assert before.shape[0] == env.n_worlds
+            np.testing.assert_array_equal(before, getattr(env.sensor, name))
     assert resets >= 5  # random actions crash often enough to exercise the resets
 
 

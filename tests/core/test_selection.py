@@ -52,3 +52,14 @@ def test_a_new_instance_reads_the_folder(tmp_path):
     _offer(Candidates(tmp_path, keep=3), 1000, 0.3)
     _offer(Candidates(tmp_path, keep=3), 2000, 0.6)
     assert [c.timesteps for c in Candidates(tmp_path, keep=3).all()] == [2000, 1000]
+
+
+def test_a_second_model_at_the_same_step_count_gets_its_own_folder(tmp_path):
+    # A resumed run evaluates again at step counts its first launch reached.
+    cands = Candidates(tmp_path, keep=3)
+    assert _offer(cands, 3000, 0.9)
+    assert _offer(cands, 3000, 0.5)
+    kept = cands.all()
+    assert [(c.timesteps, c.metrics["success_rate"]) for c in kept] == [(3000, 0.9), (3000, 0.5)]
+    assert sorted(c.path.name for c in kept) == ["000000003000", "000000003000-1"]
+    assert (kept[0].path / "model.zip").read_bytes() == b"model 3000"

@@ -56,11 +56,13 @@ def test_train_writes_config_checkpoints_logs_and_plots(run_dir):
     assert len(list((run_dir / "recordings").glob("flight_*.rrd"))) >= 2
     history = [json.loads(ln) for ln in (run_dir / "eval_history.jsonl").read_text().splitlines()]
     assert len(history) == 2 and all(h["episodes"] == 4 for h in history)
-    # Both evaluated models were candidates; the final one is the second of them, so the
-    # selection flew two models on 6 fresh episodes and best/ holds the better one.
+    # Both evaluated models were candidates, and the final model (at 2048 steps too, but
+    # one PPO update after the last evaluation) is flown beside them on the same 6 fresh
+    # episodes; best/ holds the best of the three.
     selection = json.loads((run_dir / "selection.json").read_text())
-    assert selection["episodes"] == 6 and len(selection["options"]) == 2
-    assert sorted(o["timesteps"] for o in selection["options"]) == [1024, 2048]
+    assert selection["episodes"] == 6 and len(selection["options"]) == 3
+    assert [(o["label"], o["timesteps"]) for o in selection["options"]][-1] == ("final", 2048)
+    assert sorted(o["timesteps"] for o in selection["options"]) == [1024, 2048, 2048]
     best = json.loads((run_dir / "best" / "metrics.json").read_text())
     assert best["episodes"] == 6 and best["selected_from"] == selection["chosen"]
     assert best["success_rate"] == max(o["success_rate"] for o in selection["options"])

@@ -10,6 +10,7 @@ import pytest
 from swarmkit.core.env import make_env
 from swarmkit.core.registry import REWARDS
 from swarmkit.rewards.base import RewardTerm
+from swarmkit.rewards.separation import Separation
 
 LIDAR = ["sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
 
@@ -86,3 +87,45 @@ def test_a_plugin_from_elsewhere_turns_the_fused_pass_off():
     terms = env.rewards.last_terms()
     assert np.all(terms["bonus"] == 0.5)
     assert np.allclose(out, sum(terms.values()), rtol=0, atol=1e-12)
+
+
+@REWARDS.register("test_doubled_separation")
+class DoubledSeparation(Separation):
+    """A subclass of a built-in term with a compute of its own."""
+
+    def compute(self, ctx, out):
+        super().compute(ctx, out)
+        out *= 2.0
+
+
+def test_a_subclass_that_overrides_compute_is_scored_by_its_compute():
+    env = _flown(["+reward.separation.term=test_doubled_separation", "env.n_agents=6"], 5)
+    assert not env.rewards.fused
+    out = np.empty_like(env.reward)
+    env.rewards.compute(env.ctx, out)
+    doubled = env.rewards.last_terms()["separation"].copy()
+    plain = np.empty_like(doubled)
+    Separation.compute(env.rewards.terms[env.rewards.names.index("separation")], env.ctx, plain)
+    weight = env.rewards.weights[env.rewards.names.index("separation")]
+    assert np.any(plain > 0)
+    assert np.array_equal(doubled, 2.0 * plain * weight)
+
+
+def test_a_changed_term_source_flushes_the_fused_kernel_cache():
+    from pathlib import Path
+
+    import swarmkit.rewards.fused as fused
+
+    cache = fused.fused_rewards._cache
+    stamp = Path(cache.cache_path) / "fused_rewards.sources"
+    flushed = []
+    real_flush = cache.flush
+    cache.flush = lambda: flushed.append(True)
+    try:
+        stamp.write_text("a digest of other sources")
+        fused._flush_if_sources_changed()
+        assert flushed == [True] and stamp.read_text() != "a digest of other sources"
+        fused._flush_if_sources_changed()  # unchanged sources: kept
+        assert flushed == [True]
+    finally:
+        cache.flush = real_flush
