@@ -75,7 +75,10 @@ class Target:
         short = (
             (self.goal - value) / self.goal if self.at_least else (value - self.goal) / self.goal
         )
-        return f"missed by {100.0 * short:.0f}%"
+        # One decimal below 10%, so a near miss does not read "missed by 0%".
+        return (
+            f"missed by {100.0 * short:.1f}%" if short < 0.1 else f"missed by {100.0 * short:.0f}%"
+        )
 
 
 TARGET_FULL_STATE = Target("full-state sim, 2 threads, 16384 agents", 5e6, "agent-steps/s", True)

@@ -72,6 +72,7 @@ def test_verdict_wording():
     at_least = Target("rate", 100.0, "1/s", True)
     assert at_least.verdict(150.0) == "met"
     assert at_least.verdict(75.0) == "missed by 25%"
+    assert at_least.verdict(99.6) == "missed by 0.4%"
     below = Target("share", 0.10, "", False)
     assert below.verdict(0.05) == "met"
     assert below.verdict(0.15) == "missed by 50%"
