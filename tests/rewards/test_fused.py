@@ -67,7 +67,6 @@ def test_fused_pass_equals_the_terms_one_by_one(overrides):
     assert sum(bool(np.any(v != 0)) for v in fused_terms.values()) >= 4
 
 
-@REWARDS.register("test_constant_bonus")
 class ConstantBonus(RewardTerm):
     """A plugin from outside swarmkit: 1 for every agent."""
 
@@ -79,7 +78,20 @@ class ConstantBonus(RewardTerm):
         out[:] = 1.0
 
 
-def test_a_plugin_from_elsewhere_turns_the_fused_pass_off():
+@pytest.fixture
+def registered(monkeypatch):
+    """Register a reward plugin for one test only (the registry is global)."""
+
+    def register(name: str, cls: type) -> None:
+        monkeypatch.setitem(REWARDS._plugins, name, cls)
+        monkeypatch.setitem(REWARDS._sources, name, "tests")
+        monkeypatch.setattr(cls, "plugin_name", name, raising=False)
+
+    return register
+
+
+def test_a_plugin_from_elsewhere_turns_the_fused_pass_off(registered):
+    registered("test_constant_bonus", ConstantBonus)
     env = _flown(["+reward.bonus.term=test_constant_bonus", "+reward.bonus.weight=0.5"], 5)
     assert not env.rewards.fused
     out = np.empty_like(env.reward)
@@ -89,7 +101,6 @@ def test_a_plugin_from_elsewhere_turns_the_fused_pass_off():
     assert np.allclose(out, sum(terms.values()), rtol=0, atol=1e-12)
 
 
-@REWARDS.register("test_doubled_separation")
 class DoubledSeparation(Separation):
     """A subclass of a built-in term with a compute of its own."""
 
@@ -98,7 +109,8 @@ class DoubledSeparation(Separation):
         out *= 2.0
 
 
-def test_a_subclass_that_overrides_compute_is_scored_by_its_compute():
+def test_a_subclass_that_overrides_compute_is_scored_by_its_compute(registered):
+    registered("test_doubled_separation", DoubledSeparation)
     env = _flown(["+reward.separation.term=test_doubled_separation", "env.n_agents=6"], 5)
     assert not env.rewards.fused
     out = np.empty_like(env.reward)
