@@ -14,3 +14,8 @@ world:
 reward:
   obstacle_avoidance:
     variant: esdf        # eq. 4.7: ESDF distance
+    weight: -0.3         # 3x conf/reward/default.yaml: more room around the columns
+  separation:
+    weight: -0.2         # 4x the default: agents keep apart where progress (eq. 4.5) pulls
+                         # them all to the waypoint's centre. With both, tracks 1-4 reach
+                         # 97/100/99/97% (84% on track 4 with the defaults), docs/results.md
