@@ -9,7 +9,7 @@ distance / order plots of the thesis's Fig. 5.6 and 5.7.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +35,16 @@ class Episodes:
     @property
     def n(self) -> int:
         return len(self.length)
+
+
+def episodes_config(plain: Mapping[str, Any], episodes: int, seed_offset: int = 0) -> dict:
+    """``plain`` for ``episodes`` evaluated episodes: one world each, every one starting at
+    the track's start, seeded ``seed_offset`` away from the run's seed."""
+    cfg = dict(plain)
+    cfg["env"] = {**plain.get("env", {}), "n_worlds": int(episodes)}
+    cfg["reset"] = {"name": "start"}
+    cfg["seed"] = int(plain.get("seed", 0)) + int(seed_offset)
+    return cfg
 
 
 def rollout(
@@ -230,8 +240,7 @@ def _eval_task(cfg: Any) -> None:
     plain = to_plain(cfg)
     check_actor(plain, "eval")
     episodes = check_episodes(plain, 100)
-    plain["env"] = {**plain["env"], "n_worlds": episodes}
-    plain["reset"] = {"name": "start"}  # every evaluated episode starts at the track's start
+    plain = episodes_config(plain, episodes)  # every episode starts at the track's start
     env = SwarmVecEnv(plain)
     act, title, extra = actor(plain, env, "eval")
     ep = rollout(env, act)

@@ -615,9 +615,9 @@ def _log_events(
 
 def recording_config(cfg: Mapping[str, Any], n_worlds: int = 1) -> dict:
     """``cfg`` (plain) for recorded flights: ``n_worlds`` worlds starting at the track's start."""
-    plain = dict(cfg)
-    plain["env"] = {**plain.get("env", {}), "n_worlds": int(n_worlds)}
-    plain["reset"] = {"name": "start"}  # every recorded episode starts at the track's start
+    from swarmkit.core.evaluate import episodes_config
+
+    plain = episodes_config(cfg, n_worlds)  # every recorded episode starts at the track's start
     if "full_scan" in plain.get("sensor", {}):  # draw every ray at its true range
         plain["sensor"] = {**plain["sensor"], "full_scan": True}
     return plain

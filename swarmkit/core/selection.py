@@ -20,12 +20,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-SELECTION_SEED_OFFSET = 20_000  # periodic evaluations use seed + 10000, `swarmkit eval` the seed
+EVAL_SEED_OFFSET = 10_000  # periodic evaluations' episodes: the run's seed + this
+SELECTION_SEED_OFFSET = 20_000  # the selection's; `swarmkit eval` uses the seed itself
 
 
 def score(metrics: dict[str, Any]) -> tuple[float, float]:
     """What ranks two evaluations: success rate, then the mean fraction of the track flown."""
     return (float(metrics["success_rate"]), float(metrics["track_fraction"]))
+
+
+def rank(metrics: dict[str, Any]) -> tuple[tuple[float, float], int]:
+    """How candidates are ordered: by score, and among equal scores the later model first."""
+    return (score(metrics), int(metrics["timesteps"]))
 
 
 @dataclass(frozen=True)
@@ -55,7 +61,7 @@ class Candidates:
         for m in self.root.glob("*/metrics.json") if self.root.is_dir() else []:
             metrics = json.loads(m.read_text())
             found.append(Candidate(m.parent, int(metrics["timesteps"]), metrics))
-        return sorted(found, key=lambda c: (score(c.metrics), c.timesteps), reverse=True)
+        return sorted(found, key=lambda c: rank(c.metrics), reverse=True)
 
     def offer(self, metrics: dict[str, Any], save) -> bool:
         """Keep the model just evaluated if it ranks among the ``keep`` best.
@@ -66,11 +72,7 @@ class Candidates:
         if self.keep < 1:
             return False
         current = self.all()
-        new = (score(metrics), int(metrics["timesteps"]))
-        if len(current) >= self.keep and new <= (
-            score(current[-1].metrics),
-            current[-1].timesteps,
-        ):
+        if len(current) >= self.keep and rank(metrics) <= rank(current[-1].metrics):
             return False
         # A resumed run evaluates again at step counts its first launch reached: both
         # models stay, in folders of their own.
@@ -96,7 +98,7 @@ def select(
     Returns the selection's record, or None when there was nothing to choose from.
     """
     from swarmkit.core.env import SwarmVecEnv
-    from swarmkit.core.evaluate import rollout, summarize
+    from swarmkit.core.evaluate import episodes_config, rollout, summarize
     from swarmkit.core.runs import load_policy
 
     run_dir = Path(run_dir)
@@ -118,10 +120,7 @@ def select(
             options.append(("previous best", best, _timesteps(best / "model.zip"), periodic))
     if not options:
         return None
-    cfg = dict(plain)
-    cfg["env"] = {**plain["env"], "n_worlds": int(episodes)}
-    cfg["reset"] = {"name": "start"}
-    cfg["seed"] = int(plain.get("seed", 0)) + SELECTION_SEED_OFFSET
+    cfg = episodes_config(plain, episodes, SELECTION_SEED_OFFSET)
     env = SwarmVecEnv(cfg)
     flown = []
     for label, folder, steps, periodic in options:
@@ -134,7 +133,7 @@ def select(
             f"selection: {label} ({steps:,} steps): success {m['success_rate']:.3f}, "
             f"track fraction {m['track_fraction']:.3f} over {episodes} episodes"
         )
-    label, folder, chosen, _ = max(flown, key=lambda f: (score(f[2]), f[2]["timesteps"]))
+    label, folder, chosen, _ = max(flown, key=lambda f: rank(f[2]))
     chosen = {**chosen, "selected_on_episodes": int(episodes), "selected_from": label}
     _replace_best(run_dir, folder, chosen)
     record = {

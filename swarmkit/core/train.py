@@ -159,7 +159,9 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
 
     from swarmkit.core.callbacks import Evaluator, ProgressBar, SwarmMetrics, WallClockLimit
     from swarmkit.core.env import SwarmVecEnv, to_plain
+    from swarmkit.core.evaluate import episodes_config
     from swarmkit.core.runs import latest_checkpoint
+    from swarmkit.core.selection import EVAL_SEED_OFFSET
 
     plain = to_plain(cfg)
     algo: AlgoParams = make_params(AlgoParams, plain.get("algo", {}), "algo")
@@ -199,10 +201,7 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
             **kwargs,
         )
 
-    eval_cfg = dict(plain)
-    eval_cfg["env"] = {**plain["env"], "n_worlds": tp.eval_episodes}
-    eval_cfg["reset"] = {"name": "start"}
-    eval_cfg["seed"] = int(plain.get("seed", 0)) + 10_000
+    eval_cfg = episodes_config(plain, tp.eval_episodes, EVAL_SEED_OFFSET)
     callbacks = [SwarmMetrics()]
     if tp.eval_every > 0:
         callbacks.append(
