@@ -429,12 +429,14 @@ def _root(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def per_agent_arrays(env: Any) -> dict[str, int]:
-    """Bytes of every array that grows with the swarm, by owner and attribute name.
+def env_arrays(env: Any) -> tuple[dict[str, int], dict[str, int]]:
+    """Bytes of every array the env holds besides the world, by owner and attribute.
 
-    Walks the env and the objects it builds (sensor, dynamics, rewards, reset strategy)
-    and keeps arrays whose first axis is the world or agent count; views are counted
-    once, at their first name. The world (grid, track, columns) is shared, not counted.
+    Walks the env and the objects it builds (sensor, dynamics, rewards, reset strategy).
+    Returns two maps: the arrays whose first axis is the world or agent count, which grow
+    with the swarm, and the others, whose size does not (a shared checkpoint pool,
+    constant tables). Views are counted once, at their first name. The world (grid,
+    track, columns) is not counted.
     """
     sizes = {env.n_worlds, env.num_envs}
     owners: list[tuple[str, Any]] = [
@@ -445,24 +447,33 @@ def per_agent_arrays(env: Any) -> dict[str, int]:
         ("rewards", env.rewards),
     ]
     owners += [(f"reward.{n}", t) for n, t in zip(env.rewards.names, env.rewards.terms)]
-    seen: set[int] = set()
-    found: dict[str, int] = {}
+    world = {id(_root(a)) for a in vars(env.world).values() if isinstance(a, np.ndarray)}
+    world |= {id(_root(env.world.esdf.values))}
+    seen: set[int] = set(world)
+    growing: dict[str, int] = {}
+    fixed: dict[str, int] = {}
     for owner, obj in owners:
         for name, value in vars(obj).items():
             items = value.items() if isinstance(value, dict) else [(None, value)]
             for key, arr in items:
-                if not isinstance(arr, np.ndarray) or arr.ndim == 0 or arr.shape[0] not in sizes:
+                if not isinstance(arr, np.ndarray) or arr.ndim == 0:
                     continue
                 root = _root(arr)
                 if id(root) in seen:
                     continue
                 seen.add(id(root))
-                found[f"{owner}.{name}" + (f"[{key}]" if key is not None else "")] = root.nbytes
-    return found
+                label = f"{owner}.{name}" + (f"[{key}]" if key is not None else "")
+                (growing if arr.shape[0] in sizes else fixed)[label] = root.nbytes
+    return growing, fixed
 
 
 def bench_memory(overrides: Sequence[str], report: Report) -> None:
-    """Bytes per agent for each sensor; with checkpoint resets, also with shared buffers."""
+    """Bytes per agent for each sensor; with checkpoint resets, also for the other layout.
+
+    The default keeps one fixed pool of checkpoints per waypoint for all worlds; the
+    thesis kept 8 per world (``reset.shared=false reset.capacity=8``), which grows with
+    the swarm and with the number of waypoints.
+    """
     for sensor in SENSORS:
         try:
             cfg = sim_config(sensor, 4096, overrides)
@@ -471,26 +482,37 @@ def bench_memory(overrides: Sequence[str], report: Report) -> None:
                 raise
             report.memory.append({"sensor": sensor, "skipped": str(exc)})
             continue
-        report.memory.append(_memory_row(sensor, cfg, ""))
+        report.memory.append(_memory_row(sensor, cfg))
         reset = cfg["reset"]
-        if reset.get("name") == "checkpoint" and not reset.get("shared", False):
-            shared = sim_config(sensor, 4096, [*overrides, "reset.shared=true"])
-            report.memory.append(_memory_row(sensor, shared, "shared"))
+        if reset.get("name") == "checkpoint" and reset.get("shared", False):
+            other = [*overrides, "reset.shared=false", "reset.capacity=8"]
+            report.memory.append(_memory_row(sensor, sim_config(sensor, 4096, other)))
 
 
-def _memory_row(sensor: str, cfg: dict[str, Any], label: str) -> dict[str, Any]:
+def _memory_row(sensor: str, cfg: dict[str, Any]) -> dict[str, Any]:
     from swarmkit.core.env import SwarmVecEnv
 
     env = SwarmVecEnv(cfg)
     # One observation fills the sensor's lazily sized buffers.
     env.step_arrays(np.zeros((env.num_envs, env.action_space.shape[0])))
-    arrays = per_agent_arrays(env)
+    growing, fixed = env_arrays(env)
+    n = env.num_envs
+    # Fixed arrays are spread over the agents measured: they are paid once per env.
+    by_array = {k: v / n for k, v in growing.items()}
+    by_array |= {f"{k} (fixed)": v / n for k, v in fixed.items()}
+    reset = env.reset_strategy
+    name = reset.plugin_name
+    if name == "checkpoint":
+        p = reset.params
+        name += f", {'one pool' if p.shared else 'per world'}, capacity {p.capacity}"
     return {
         "sensor": sensor,
-        "reset": env.reset_strategy.plugin_name + (f", {label}" if label else ""),
-        "agents": env.num_envs,
-        "bytes_per_agent": sum(arrays.values()) / env.num_envs,
-        "by_array": {k: v / env.num_envs for k, v in sorted(arrays.items(), key=lambda kv: -kv[1])},
+        "reset": name,
+        "agents": n,
+        "bytes_per_agent": sum(by_array.values()),
+        "growing_bytes_per_agent": sum(growing.values()) / n,
+        "fixed_bytes": sum(fixed.values()),
+        "by_array": dict(sorted(by_array.items(), key=lambda kv: -kv[1])),
         "world_grid_bytes": env.world.esdf.values.nbytes,
     }
 

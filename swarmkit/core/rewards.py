@@ -48,7 +48,7 @@ class RewardManager:
         self._values: np.ndarray | None = None
         self._points_from: Any = None
         self._fused = self._fused_plan()
-        self._no_points = np.zeros((1, 1, 1, 3))
+        self._no_points = np.zeros((1, 1, 1, 3), dtype=np.float32)
 
     def _fused_plan(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Codes and parameters of the fused pass, or None when a term cannot take part."""
@@ -97,7 +97,7 @@ class RewardManager:
         points = self._no_points
         if self._points_from is not None:
             sensor = ctx.sensor if ctx.sensor is not None else self._points_from.sensor
-            points = np.asarray(sensor.sector_points, dtype=np.float64)
+            points = np.asarray(sensor.sector_points, dtype=np.float32)
         kinds, params = self._fused
         fused_rewards(
             kinds,

@@ -5,6 +5,11 @@ dynamics state and waypoint progress) is stored for that waypoint with probabili
 ``p_save``, up to ``capacity`` per waypoint with the oldest replaced. A reset starts
 from a stored checkpoint with probability ``p_reset``, else from the track's start,
 so later parts of a long track are seen as often as its beginning.
+
+The thesis kept 8 checkpoints per waypoint in each environment. Every world of an env
+flies the same map and track, so swarmkit keeps, by default, one pool per waypoint for
+all worlds: 256 checkpoints, about as many as 64 worlds x 8 hold between them, at a
+memory that does not grow with the swarm.
 """
 
 from __future__ import annotations
@@ -22,21 +27,21 @@ from swarmkit.resets.base import ResetStrategy
 
 @RESETS.register("checkpoint")
 class Checkpoint(ResetStrategy):
-    """Checkpoint resets, with one buffer per world (the default) or one for all worlds.
+    """Checkpoint resets, with one pool per waypoint for all worlds or one buffer per world.
 
-    Every world of an env flies the same map and track, so with ``shared`` a checkpoint
-    saved in one world can restart any other: the buffers then take ``capacity``
-    swarm states per waypoint for the whole env instead of per world, which removes
-    their memory per agent (``capacity x waypoints x state`` bytes per agent otherwise).
-    Restores are exact either way: the full dynamics state and waypoint progress.
+    With ``shared`` (the default) a checkpoint saved in one world can restart any
+    other, and the buffers take ``capacity`` swarm states per waypoint for the whole
+    env: a fixed size. Without it each world keeps ``capacity`` of its own, which costs
+    ``capacity x waypoints x state`` bytes per agent. Restores are exact either way: the
+    full dynamics state and waypoint progress.
     """
 
     @dataclass
     class Params:
         p_save: float = 0.2  # probability of storing the swarm state at a waypoint pass
         p_reset: float = 0.5  # probability that a reset restores a stored checkpoint
-        capacity: int = 8  # checkpoints kept per waypoint (per world unless shared)
-        shared: bool = False  # one buffer per waypoint for every world instead of per world
+        capacity: int = 256  # checkpoints kept per waypoint (per world unless shared)
+        shared: bool = True  # one pool per waypoint for every world instead of per world
 
         def __post_init__(self) -> None:
             require(0 <= self.p_save <= 1, "p_save", self.p_save, "must lie in [0, 1]")

@@ -93,5 +93,5 @@ class ObstacleAvoidance(RewardTerm):
             _esdf_kernel(ctx.esdf, self.params.distance, out)
             return
         sensor = ctx.sensor if ctx.sensor is not None else self.sensor
-        points = np.asarray(sensor.sector_points, dtype=np.float64)
+        points = np.asarray(sensor.sector_points, dtype=np.float32)
         _lidar_kernel(points, ctx.velocity, out)

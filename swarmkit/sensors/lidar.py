@@ -41,10 +41,11 @@ class Lidar(Sensor):
 
     * ``scan`` (W, A, n_rays) float32: range of every ray, m; ``max_range`` where nothing
       is hit (float32 like the observation: half the memory, 1e-6 m at 10 m).
-    * ``sector_ranges`` (W, A, m): closest range per sector, m (the d_j of the observation).
-    * ``sector_points`` (W, A, m, 3): that closest point relative to the agent, world
-      frame, m (z = 0); for a sector with no return, the point at ``max_range`` along the
-      sector's first ray.
+    * ``sector_ranges`` (W, A, m) float32: closest range per sector, m (the d_j of the
+      observation; the scan's own values).
+    * ``sector_points`` (W, A, m, 3) float32: that closest point relative to the agent,
+      world frame, m (z = 0); for a sector with no return, the point at ``max_range``
+      along the sector's first ray.
 
     ``tracer`` picks how rays find their hits: ``columns`` intersects them with the
     world's vertical columns exactly (``auto`` does so in worlds made of columns), ``esdf``
@@ -136,8 +137,8 @@ class Lidar(Sensor):
         self.obs_dim = 15 + 3 * (self.n_agents - 1) + m
         self._cos, self._sin = _ray_table(params.n_rays)
         self.scan = np.zeros((0, self.n_agents, params.n_rays), dtype=np.float32)
-        self.sector_ranges = np.zeros((0, self.n_agents, m))
-        self.sector_points = np.zeros((0, self.n_agents, m, 3))
+        self.sector_ranges = np.zeros((0, self.n_agents, m), dtype=np.float32)
+        self.sector_points = np.zeros((0, self.n_agents, m, 3), dtype=np.float32)
 
     def observe_worlds(
         self,
@@ -182,8 +183,10 @@ class Lidar(Sensor):
         p = self.params
         if self.scan.shape[0] != n_worlds:
             self.scan = np.zeros((n_worlds, self.n_agents, p.n_rays), dtype=np.float32)
-            self.sector_ranges = np.zeros((n_worlds, self.n_agents, p.n_sectors))
-            self.sector_points = np.zeros((n_worlds, self.n_agents, p.n_sectors, 3))
+            self.sector_ranges = np.zeros((n_worlds, self.n_agents, p.n_sectors), dtype=np.float32)
+            self.sector_points = np.zeros(
+                (n_worlds, self.n_agents, p.n_sectors, 3), dtype=np.float32
+            )
         range_noise = NO_NOISE3
         if p.range_noise_std > 0.0:
             range_noise = self._generator(rng).normal(

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarmkit.core.bench import Target, parse_args, per_agent_arrays
+from swarmkit.core.bench import Target, env_arrays, parse_args
 from swarmkit.core.cli import main
 from swarmkit.core.env import make_env
 
@@ -81,23 +81,30 @@ def test_verdict_wording():
 
 def test_memory_counts_state_once_and_skips_the_world():
     env = make_env(["env.n_worlds=8", "reset=start"])
-    arrays = per_agent_arrays(env)
+    growing, fixed = env_arrays(env)
     # ctx.position is a view of env.state: counted once, under its first name.
-    assert arrays["env.state"] == env.state.nbytes
-    assert env.world.esdf.values.nbytes not in arrays.values()
-    assert sum(arrays.values()) / env.num_envs < 2048
-    assert np.all(np.array(list(arrays.values())) > 0)
+    assert growing["env.state"] == env.state.nbytes
+    assert env.world.esdf.values.nbytes not in {**growing, **fixed}.values()
+    assert sum(growing.values()) / env.num_envs < 2048
+    assert np.all(np.array(list(growing.values())) > 0)
 
 
-def test_shared_checkpoints_take_no_memory_per_agent():
-    per_world = per_agent_arrays(make_env(["env.n_worlds=8", "reset=checkpoint"]))
-    shared = per_agent_arrays(make_env(["env.n_worlds=8", "reset=checkpoint", "reset.shared=true"]))
-    # 8 worlds x 1 waypoint x 8 checkpoints x 4 agents, each 23 doubles and one int32.
-    assert per_world["reset.state"] == 8 * 1 * 8 * 4 * 23 * 8
-    assert per_world["reset.wp_index"] == 8 * 1 * 8 * 4 * 4
+def test_checkpoint_pool_is_fixed_and_per_world_buffers_grow():
+    base = ["env.n_worlds=8", "reset=checkpoint"]
+    pool_growing, pool_fixed = env_arrays(make_env([*base, "reset.capacity=256"]))
+    world_growing, world_fixed = env_arrays(
+        make_env([*base, "reset.shared=false", "reset.capacity=8"])
+    )
+    # One pool: 1 waypoint x 256 checkpoints x 4 agents, each 23 doubles and one int32.
+    assert pool_fixed["reset.state"] == 256 * 4 * 23 * 8
+    assert pool_fixed["reset.wp_index"] == 256 * 4 * 4
+    # Per world: 8 worlds x 1 waypoint x 8 checkpoints x 4 agents.
+    assert world_growing["reset.state"] == 8 * 8 * 4 * 23 * 8
+    assert world_growing["reset.wp_index"] == 8 * 8 * 4 * 4
     buffers = {"reset.state", "reset.wp_index", "reset.count", "reset.next_slot"}
-    assert buffers <= set(per_world) and not buffers & set(shared)
-    assert set(per_world) - set(shared) == buffers
+    assert buffers <= set(world_growing) and not buffers & set(pool_growing)
+    assert buffers <= set(pool_fixed) and not buffers & set(world_fixed)
+    assert set(world_growing) - set(pool_growing) == buffers
 
 
 def test_args_split_flags_out_and_overrides(tmp_path):

@@ -11,6 +11,8 @@ BASE = ["world=empty", "world.track=3", "sensor=lidar", "reward.obstacle_avoidan
 
 
 def checkpoint_env(**params):
+    """A small env with checkpoint resets, one buffer per world unless ``shared``."""
+    params = {"shared": "false", "capacity": 8, **params}
     extra = [f"reset.{k}={v}" for k, v in params.items()]
     return swarmkit.make_env(
         [*BASE, "env.n_worlds=3", "env.n_agents=2", "reset=checkpoint", *extra]
@@ -116,7 +118,7 @@ def test_random_along_track_starts_on_the_polyline():
 def test_shared_buffer_takes_saves_from_every_world_in_order():
     env = swarmkit.make_env(
         [*BASE, "env.n_worlds=5", "env.n_agents=2", "reset=checkpoint"]
-        + ["reset.p_save=1.0", "reset.capacity=3", "reset.shared=true"]
+        + ["reset.p_save=1.0", "reset.capacity=3"]
     )
     cp = env.reset_strategy
     assert cp.state.shape[0] == 1 and cp.count.shape == (1, env.n_waypoints)
@@ -140,3 +142,11 @@ def test_shared_checkpoint_restores_another_world_exactly():
     env.reset_worlds(np.array([0]))  # world 0 restarts from world 2's checkpoint
     np.testing.assert_array_equal(env.state[0], saved_state)
     assert env.wp_index[0].tolist() == [1, 0]
+
+
+def test_default_pool_holds_256_checkpoints_per_waypoint_for_all_worlds():
+    env = swarmkit.make_env([*BASE, "env.n_worlds=3", "env.n_agents=2", "reset=checkpoint"])
+    cp = env.reset_strategy
+    assert cp.params.shared and cp.params.capacity == 256
+    # track 3: two waypoints; 2 agents of 23 state entries.
+    assert cp.state.shape == (1, 2, 256, 2, 23)

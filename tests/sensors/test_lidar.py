@@ -284,7 +284,10 @@ def test_sectors_are_the_scan_minima(forest, full_scan):
     blocks = sensor.scan.reshape(12, 4, 6, 10)
     np.testing.assert_array_equal(sensor.sector_ranges, blocks.min(axis=-1))
     np.testing.assert_allclose(
-        np.linalg.norm(sensor.sector_points, axis=-1), sensor.sector_ranges, atol=1e-9
+        # float32 points: within 1e-6 m at 10 m.
+        np.linalg.norm(sensor.sector_points, axis=-1),
+        sensor.sector_ranges,
+        atol=2e-6,
     )
     np.testing.assert_array_equal(
         obs[..., sensor.layout["sectors"]], sensor.sector_ranges.astype(np.float32)
@@ -293,10 +296,10 @@ def test_sectors_are_the_scan_minima(forest, full_scan):
     ray = 10 * np.arange(6) + blocks.argmin(axis=-1)
     heading = np.arctan2(state[..., 9], state[..., 6])[..., None] * 2 + 2 * np.pi * ray / 60
     np.testing.assert_allclose(
-        sensor.sector_points[..., 0], sensor.sector_ranges * np.cos(heading), atol=1e-9
+        sensor.sector_points[..., 0], sensor.sector_ranges * np.cos(heading), atol=2e-6
     )
     np.testing.assert_allclose(
-        sensor.sector_points[..., 1], sensor.sector_ranges * np.sin(heading), atol=1e-9
+        sensor.sector_points[..., 1], sensor.sector_ranges * np.sin(heading), atol=2e-6
     )
     # Every closest point is an obstacle surface (within the accuracy) or max range.
     hits = sensor.sector_ranges < 10.0
