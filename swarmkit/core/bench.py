@@ -433,9 +433,9 @@ def env_arrays(env: Any) -> tuple[dict[str, int], dict[str, int]]:
     """Bytes of every array the env holds besides the world, by owner and attribute.
 
     Walks the env and the objects it builds (sensor, dynamics, rewards, reset strategy).
-    Returns two maps: the arrays whose first axis is the world or agent count, which grow
-    with the swarm, and the others, whose size does not (a shared checkpoint pool,
-    constant tables). Views are counted once, at their first name. The world (grid,
+    Returns two maps: the arrays whose first or second axis is the world or agent count
+    (stacks of per-term values put the term first), which grow with the swarm, and the
+    others, whose size does not (a shared checkpoint pool, constant tables). Views are counted once, at their first name. The world (grid,
     track, columns) is not counted.
     """
     sizes = {env.n_worlds, env.num_envs}
@@ -463,7 +463,8 @@ def env_arrays(env: Any) -> tuple[dict[str, int], dict[str, int]]:
                     continue
                 seen.add(id(root))
                 label = f"{owner}.{name}" + (f"[{key}]" if key is not None else "")
-                (growing if arr.shape[0] in sizes else fixed)[label] = root.nbytes
+                grows = arr.shape[0] in sizes or (arr.ndim > 1 and arr.shape[1] in sizes)
+                (growing if grows else fixed)[label] = root.nbytes
     return growing, fixed
 
 
