@@ -435,8 +435,8 @@ def env_arrays(env: Any) -> tuple[dict[str, int], dict[str, int]]:
     Walks the env and the objects it builds (sensor, dynamics, rewards, reset strategy).
     Returns two maps: the arrays whose first or second axis is the world or agent count
     (stacks of per-term values put the term first), which grow with the swarm, and the
-    others, whose size does not (a shared checkpoint pool, constant tables). Views are counted once, at their first name. The world (grid,
-    track, columns) is not counted.
+    others, whose size does not (a shared checkpoint pool, constant tables). Views are
+    counted once, at their first name. The world (grid, track, columns) is not counted.
     """
     sizes = {env.n_worlds, env.num_envs}
     owners: list[tuple[str, Any]] = [
@@ -712,6 +712,14 @@ def print_report(report: Report) -> None:
             "",
         )
         table.add_row(escape(f"  largest: {top}"), "", "")
+        table.add_row(
+            escape(
+                f"  of which fixed, paid once per env: {r['fixed_bytes'] / 1024:.0f} KiB "
+                f"over {r['agents']} agents"
+            ),
+            "",
+            "",
+        )
     console.print(table)
 
     targets = Table(title="targets")
