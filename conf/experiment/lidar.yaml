@@ -15,3 +15,7 @@ reward:
   obstacle_avoidance:
     variant: lidar       # eq. 4.8: closest LiDAR point of each sector
     weight: -0.005       # eq. 4.8's value is ~20x the ESDF variant's per step
+  separation:
+    weight: -0.2         # 4x the default, as in full_state: agents keep apart at the
+                         # waypoints (tracks 1, 2: 96%, 100% against 94%, 94%; docs/results.md).
+                         # Raising the obstacle weight as well hurt LiDAR (track 1: 56%)
