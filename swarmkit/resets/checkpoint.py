@@ -8,7 +8,7 @@ so later parts of a long track are seen as often as its beginning.
 
 The thesis kept 8 checkpoints per waypoint in each environment. Every world of an env
 flies the same map and track, so swarmkit keeps, by default, one pool per waypoint for
-all worlds: 256 checkpoints, about as many as 64 worlds x 8 hold between them, at a
+all worlds: 256 checkpoints, half of what 64 worlds x 8 hold between them, at a
 memory that does not grow with the swarm.
 """
 
