@@ -136,9 +136,14 @@ class Lidar(Sensor):
         )
         self.obs_dim = 15 + 3 * (self.n_agents - 1) + m
         self._cos, self._sin = _ray_table(params.n_rays)
-        self.scan = np.zeros((0, self.n_agents, params.n_rays), dtype=np.float32)
-        self.sector_ranges = np.zeros((0, self.n_agents, m), dtype=np.float32)
-        self.sector_points = np.zeros((0, self.n_agents, m, 3), dtype=np.float32)
+        self._allocate(0)
+
+    def _allocate(self, n_worlds: int) -> None:
+        """Zeroed scan and sector buffers (float32, like the observation) for ``n_worlds``."""
+        p, shape = self.params, (n_worlds, self.n_agents)
+        self.scan = np.zeros((*shape, p.n_rays), dtype=np.float32)
+        self.sector_ranges = np.zeros((*shape, p.n_sectors), dtype=np.float32)
+        self.sector_points = np.zeros((*shape, p.n_sectors, 3), dtype=np.float32)
 
     def observe_worlds(
         self,
@@ -182,11 +187,7 @@ class Lidar(Sensor):
         n_worlds = self._check(state, waypoint, informed, out)
         p = self.params
         if self.scan.shape[0] != n_worlds:
-            self.scan = np.zeros((n_worlds, self.n_agents, p.n_rays), dtype=np.float32)
-            self.sector_ranges = np.zeros((n_worlds, self.n_agents, p.n_sectors), dtype=np.float32)
-            self.sector_points = np.zeros(
-                (n_worlds, self.n_agents, p.n_sectors, 3), dtype=np.float32
-            )
+            self._allocate(n_worlds)
         range_noise = NO_NOISE3
         if p.range_noise_std > 0.0:
             range_noise = self._generator(rng).normal(
