@@ -96,8 +96,7 @@ class RewardManager:
 
         points = self._no_points
         if self._points_from is not None:
-            sensor = ctx.sensor if ctx.sensor is not None else self._points_from.sensor
-            points = np.asarray(sensor.sector_points, dtype=np.float32)
+            points = self._points_from.sector_points(ctx)
         kinds, params = self._fused
         fused_rewards(
             kinds,

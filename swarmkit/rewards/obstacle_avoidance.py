@@ -88,10 +88,13 @@ class ObstacleAvoidance(RewardTerm):
             return FusedKind.OBSTACLE_ESDF, (float(self.params.distance),)
         return FusedKind.OBSTACLE_LIDAR, ()
 
+    def sector_points(self, ctx: StepContext) -> np.ndarray:
+        """The LiDAR's closest point per sector (W, A, m, 3), float32, of this step's sensor."""
+        sensor = ctx.sensor if ctx.sensor is not None else self.sensor
+        return np.asarray(sensor.sector_points, dtype=np.float32)
+
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         if self.params.variant == "esdf":
             _esdf_kernel(ctx.esdf, self.params.distance, out)
             return
-        sensor = ctx.sensor if ctx.sensor is not None else self.sensor
-        points = np.asarray(sensor.sector_points, dtype=np.float32)
-        _lidar_kernel(points, ctx.velocity, out)
+        _lidar_kernel(self.sector_points(ctx), ctx.velocity, out)
