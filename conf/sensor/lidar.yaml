@@ -8,6 +8,7 @@ surface_offset: 0.003      # m, ESDF level taken as the surface (centres interpo
 max_steps: 96              # count, sphere-tracing steps per ray before giving up
 full_scan: false           # true: every ray to its return (recordings, range noise); false: what the sectors need
 tracer: auto               # auto | esdf | columns: exact ray-cylinder hits on column worlds (auto), else the ESDF trace
+sector_obs: range          # range | point: each sector's closest return as its range d_j (thesis) or its x, y (world frame)
 neighbour_order: nearest   # nearest | index, order of the others' relative positions p_j - p
 range_noise_std: 0.0       # m, std of Gaussian noise on each return (0 = off)
 neighbour_noise_std: 0.0   # m, std of Gaussian noise on each p_j - p (0 = off)

@@ -35,7 +35,8 @@ class Onboard:
 
     LiDAR observations give one range per sector; the bearing of that return is taken from
     the sensor's ``sector_points``, which the scan behind this observation filled, else
-    (when their shape does not match) the sector's central ray stands in for it.
+    (when their shape does not match) the sector's central ray stands in for it; with
+    ``sector_obs: point`` the observation holds the points themselves.
     ``full_state`` observations give the centres of the nearest columns, turned into their
     closest surface points with an assumed ``column_radius``; their absolute position is
     never read. A sensor with neither block gives no obstacles.
@@ -71,6 +72,8 @@ class Onboard:
         neighbours = o[..., lay["neighbours"]].reshape(W, A, A - 1, 3)
         if "sectors" in lay:
             points, valid = self._lidar_points(o[..., lay["sectors"]], yaw)
+        elif "sector_points" in lay:
+            points, valid = self._lidar_xy(o[..., lay["sector_points"]])
         elif "columns" in lay:
             points, valid = self._column_points(o[..., lay["columns"]])
         else:
@@ -93,6 +96,14 @@ class Onboard:
         max_range = float(getattr(p, "max_range", np.inf))
         valid = ranges < max_range - 1e-6
         return ranges[..., None] * direction, valid
+
+    def _lidar_xy(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        W, A = xy.shape[:2]
+        xy = xy.reshape(W, A, -1, 2)
+        points = np.concatenate([xy, np.zeros((W, A, xy.shape[2], 1))], axis=-1)
+        max_range = float(getattr(self.sensor.params, "max_range", np.inf))
+        valid = np.linalg.norm(xy, axis=-1) < max_range - 1e-6
+        return points, valid
 
     def _column_points(self, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         W, A = cols.shape[:2]

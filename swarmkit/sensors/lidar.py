@@ -4,6 +4,8 @@ or, in worlds made of columns, intersected with the columns exactly.
 ``S_O = [v, R(q), p_wp, p_1..p_{n-1}, d_1..d_m]``, dim 15 + 3 (n - 1) + m: the thesis
 writes 18 + ..., but without p the fixed part is v (3) + R (9) + p_wp (3) = 15. The
 scan's closest point per sector is kept for the obstacle avoidance reward (eq. 4.8).
+With ``sector_obs: point`` the observation carries that point itself (its x and y
+relative to the agent, world frame) instead of its distance: dim 15 + 3 (n - 1) + 2 m.
 """
 
 from __future__ import annotations
@@ -47,6 +49,11 @@ class Lidar(Sensor):
       world frame, m (z = 0); for a sector with no return, the point at ``max_range``
       along the sector's first ray.
 
+    ``sector_obs`` picks what the observation says of each sector: ``range``, its ``d_j``
+    (the thesis), or ``point``, the x and y of ``sector_points``: where in its 60-degree
+    sector (at m = 6) the closest return lies, which eq. 4.8's penalty depends on and a
+    range alone does not tell.
+
     ``tracer`` picks how rays find their hits: ``columns`` intersects them with the
     world's vertical columns exactly (``auto`` does so in worlds made of columns), ``esdf``
     sphere-traces them through the ESDF grid (``auto`` elsewhere: meshes).
@@ -73,6 +80,7 @@ class Lidar(Sensor):
         full_scan: bool = False  # -, trace every ray; false: only as far as the sectors need
         tracer: Literal["auto", "esdf", "columns"] = "auto"  # -, how rays find their hits
         neighbour_order: Literal["nearest", "index"] = "nearest"  # -, order of the others
+        sector_obs: Literal["range", "point"] = "range"  # -, what each sector adds (class notes)
         range_noise_std: float = 0.0  # m, std of Gaussian noise on each return
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
 
@@ -106,6 +114,12 @@ class Lidar(Sensor):
                 "allowed: nearest, index",
             )
             require(
+                self.sector_obs in ("range", "point"),
+                "sector_obs",
+                self.sector_obs,
+                "allowed: range, point",
+            )
+            require(
                 self.tracer in ("auto", "esdf", "columns"),
                 "tracer",
                 self.tracer,
@@ -132,9 +146,13 @@ class Lidar(Sensor):
             Component("rotation", 9, "body->world", "-"),  # R(q), row-major
             Component("waypoint", 3, "world", "m"),  # p_wp - p, zeros when uninformed
             Component("neighbours", 3 * (self.n_agents - 1), "world", "m"),  # p_j - p
-            Component("sectors", m, "-", "m"),  # closest return per sector, body-fixed order
+            # The closest return per sector, sectors in body-fixed order: its range, or its
+            # point (x, y of each sector in turn).
+            Component("sectors", m, "-", "m")
+            if params.sector_obs == "range"
+            else Component("sector_points", 2 * m, "world", "m"),
         )
-        self.obs_dim = 15 + 3 * (self.n_agents - 1) + m
+        self.obs_dim = sum(c.size for c in self.components)
         self._cos, self._sin = _ray_table(params.n_rays)
         self._allocate(0)
 
@@ -218,6 +236,7 @@ class Lidar(Sensor):
             p.n_sectors,
             p.max_range,
             p.neighbour_order == "nearest",
+            p.sector_obs == "point",
             range_noise,
             nb_noise,
             out,
@@ -691,6 +710,7 @@ def _lidar_kernel(
     m,
     max_range,
     nearest,
+    points,
     range_noise,
     nb_noise,
     out,
@@ -698,7 +718,9 @@ def _lidar_kernel(
     sector_ranges,
     sector_points,
 ):
-    """The observation and the sector minima, from the ranges already in ``scan``."""
+    """The observation and the sector minima, from the ranges already in ``scan``;
+    ``points``: the observation holds each sector's closest point (x, y) instead of its
+    range."""
     n_worlds, n_agents = state.shape[0], state.shape[1]
     n_rays = cos_k.shape[0]
     per = n_rays // m
@@ -732,11 +754,17 @@ def _lidar_kernel(
                         if row[r] < row[k]:
                             k = r
                     d = row[k]
+                    x = d * (c * cos_k[k] - s * sin_k[k])
+                    y = d * (s * cos_k[k] + c * sin_k[k])
                     sector_ranges[w, a, sec] = d
-                    sector_points[w, a, sec, 0] = d * (c * cos_k[k] - s * sin_k[k])
-                    sector_points[w, a, sec, 1] = d * (s * cos_k[k] + c * sin_k[k])
+                    sector_points[w, a, sec, 0] = x
+                    sector_points[w, a, sec, 1] = y
                     sector_points[w, a, sec, 2] = 0.0
-                    o[o_sec + sec] = d
+                    if points:
+                        o[o_sec + 2 * sec] = x
+                        o[o_sec + 2 * sec + 1] = y
+                    else:
+                        o[o_sec + sec] = d
 
 
 @nb.njit(cache=True, inline="always")

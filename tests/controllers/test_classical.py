@@ -52,3 +52,19 @@ def test_every_one_of_20_seeded_episodes_on_an_empty_track_succeeds(name, track,
     )
     ep = rollout(env, CONTROLLERS.build(name, {}, "controller", env=env).act)
     assert (ep.reason == SUCCESS).all(), np.bincount(ep.reason, minlength=6)
+
+
+def test_both_lidar_forms_give_the_same_obstacles():
+    # With sector_obs=point the observation carries the closest points themselves; the
+    # controllers must perceive what the range form plus the sensor's points give them.
+    from swarmkit.controllers._geometry import Onboard
+
+    seen = {}
+    for form in ("range", "point"):
+        env = swarmkit.make_env([*LIDAR, f"sensor.sector_obs={form}", "env.n_worlds=3"])
+        perception = Onboard(env, column_radius=0.2).perceive(env.reset())
+        seen[form] = perception.obstacles, perception.obstacle_valid
+    (points_r, valid_r), (points_p, valid_p) = seen["range"], seen["point"]
+    assert valid_r.shape == (3, 4, 6) and 0 < valid_r.sum() < valid_r.size
+    np.testing.assert_array_equal(valid_p, valid_r)
+    np.testing.assert_allclose(points_p[valid_r], points_r[valid_r], atol=1e-5)

@@ -383,6 +383,40 @@ def test_obs_dim_formula(one_column, n_agents, n_rays, n_sectors):
     assert sensor.sector_points.shape == (2, n_agents, n_sectors, 3)
 
 
+def test_point_sectors_give_where_the_return_is(one_column):
+    # The column at (3, 0) seen from the origin at yaw 90 degrees falls in sector 4
+    # (rays 40-49, body headings 240-294 degrees); its closest return is at (2.8, 0) in
+    # the world frame. Sectors without a return read the point 10 m along their first
+    # ray: sector 0 starts at the body's x axis, world heading 90 degrees, so (0, 10).
+    sensor = SENSORS.build(
+        "lidar", {"sector_obs": "point"}, "sensor", world=one_column, n_agents=2
+    )
+    assert sensor.obs_dim == 15 + 3 * 1 + 2 * 6 == 30
+    assert "sectors" not in sensor.layout
+    assert [c.name for c in sensor.components][-1] == "sector_points"
+    state = make_state([[[0.0, 0.0, 1.5], [-2.0, 0.0, 1.5]]], np.pi / 2)
+    obs = observe(sensor, state)
+    xy = obs[0, 0, sensor.layout["sector_points"]].reshape(6, 2)
+    np.testing.assert_allclose(xy[4], [2.8, 0.0], atol=TOL)
+    np.testing.assert_allclose(xy[0], [0.0, 10.0], atol=1e-5)
+    # The points are the sensor's own sector_points, and their norms its sector ranges.
+    np.testing.assert_array_equal(
+        obs[..., sensor.layout["sector_points"]].reshape(1, 2, 6, 2),
+        sensor.sector_points[..., :2],
+    )
+    np.testing.assert_allclose(
+        np.linalg.norm(xy, axis=-1), sensor.sector_ranges[0, 0], rtol=1e-6
+    )
+    # The rest of the observation is the range form's.
+    ranged = SENSORS.build("lidar", {}, "sensor", world=one_column, n_agents=2)
+    obs_r = observe(ranged, state)
+    head = ranged.layout["sectors"].start
+    np.testing.assert_array_equal(obs[..., :head], obs_r[..., :head])
+    np.testing.assert_array_equal(obs_r[..., ranged.layout["sectors"]], ranged.sector_ranges)
+    with pytest.raises(ConfigError, match=r"sensor\.sector_obs='bearing'.*'range', 'point'"):
+        SENSORS.build("lidar", {"sector_obs": "bearing"}, "sensor", world=one_column, n_agents=2)
+
+
 def test_bad_params_name_the_key(one_column):
     with pytest.raises(ConfigError, match=r"sensor\.n_rays=61"):
         SENSORS.build("lidar", {"n_rays": 61}, "sensor", world=one_column, n_agents=4)
