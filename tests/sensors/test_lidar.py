@@ -388,9 +388,7 @@ def test_point_sectors_give_where_the_return_is(one_column):
     # (rays 40-49, body headings 240-294 degrees); its closest return is at (2.8, 0) in
     # the world frame. Sectors without a return read the point 10 m along their first
     # ray: sector 0 starts at the body's x axis, world heading 90 degrees, so (0, 10).
-    sensor = SENSORS.build(
-        "lidar", {"sector_obs": "point"}, "sensor", world=one_column, n_agents=2
-    )
+    sensor = SENSORS.build("lidar", {"sector_obs": "point"}, "sensor", world=one_column, n_agents=2)
     assert sensor.obs_dim == 15 + 3 * 1 + 2 * 6 == 30
     assert "sectors" not in sensor.layout
     assert [c.name for c in sensor.components][-1] == "sector_points"
@@ -404,9 +402,7 @@ def test_point_sectors_give_where_the_return_is(one_column):
         obs[..., sensor.layout["sector_points"]].reshape(1, 2, 6, 2),
         sensor.sector_points[..., :2],
     )
-    np.testing.assert_allclose(
-        np.linalg.norm(xy, axis=-1), sensor.sector_ranges[0, 0], rtol=1e-6
-    )
+    np.testing.assert_allclose(np.linalg.norm(xy, axis=-1), sensor.sector_ranges[0, 0], rtol=1e-6)
     # The rest of the observation is the range form's.
     ranged = SENSORS.build("lidar", {}, "sensor", world=one_column, n_agents=2)
     obs_r = observe(ranged, state)
