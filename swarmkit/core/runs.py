@@ -73,13 +73,37 @@ def model_files(run_dir: Path, which: str) -> tuple[Path, Path | None]:
         model, stats = found
     else:
         model = Path(which).expanduser().resolve()
-        stats = model.with_name("vecnormalize.pkl")
+        stats = _stats_beside(model)
     if not model.exists():
         raise ConfigError(
             f"checkpoint={which}: {model} does not exist; "
             "allowed: best, final, latest or a model.zip path"
         )
-    return model, stats if stats is not None and stats.exists() else None
+    if stats is not None and stats.exists():
+        return model, stats
+    if _normalizes(run_dir):
+        # Flying a policy of a normalizing run on raw observations fails quietly.
+        raise ConfigError(
+            f"checkpoint={which}: no observation-normalization statistics for {model} "
+            f"(expected {stats}), though the run at {run_dir} keeps them for its models"
+        )
+    return model, None
+
+
+def _stats_beside(model: Path) -> Path:
+    """Where a model's normalization statistics lie: ``vecnormalize.pkl`` in its folder
+    (best/, final/, candidates), or the periodic checkpoint's own file."""
+    m = re.fullmatch(r"model_(\d+)_steps\.zip", model.name)
+    if m:
+        return model.with_name(f"model_vecnormalize_{m.group(1)}_steps.pkl")
+    return model.with_name("vecnormalize.pkl")
+
+
+def _normalizes(run_dir: Path) -> bool:
+    """Whether the run saved normalization statistics with any of its models."""
+    return any(run_dir.glob("*/vecnormalize.pkl")) or any(
+        run_dir.glob("checkpoints/model_vecnormalize_*_steps.pkl")
+    )
 
 
 def load_policy(run_dir: Path, which: str, env: Any) -> tuple[Callable, str, dict]:

@@ -103,6 +103,21 @@ def test_resume_continues_the_step_count(run_dir):
     assert (run_dir / ".hydra" / "overrides.yaml").read_text().count("resume=") == 0
 
 
+def test_a_checkpoint_path_flies_with_its_own_normalization(run_dir, tmp_path):
+    from swarmkit.core.errors import ConfigError
+    from swarmkit.core.runs import model_files
+
+    ckpt = run_dir / "checkpoints" / "model_1024_steps.zip"
+    model, stats = model_files(run_dir, str(ckpt))
+    assert (model, stats) == (ckpt, run_dir / "checkpoints" / "model_vecnormalize_1024_steps.pkl")
+    assert model_files(run_dir, "latest")[1].name.startswith("model_vecnormalize_")
+    # A model of this run copied away from its statistics is refused, not flown raw.
+    lone = tmp_path / "model.zip"
+    lone.write_bytes(ckpt.read_bytes())
+    with pytest.raises(ConfigError, match="no observation-normalization statistics"):
+        model_files(run_dir, str(lone))
+
+
 def test_eval_of_the_run_writes_eval_json(run_dir):
     out = swarmkit("eval", f"run={run_dir}", "episodes=6", cwd=run_dir.parent)
     assert out.returncode == 0, out.stderr[-3000:]
