@@ -38,9 +38,25 @@ def installed(tmp_path_factory) -> Path:
         ignore=shutil.ignore_patterns(".git", "runs", "build", "dist", "*.egg-info", "__pycache__"),
     )
     wheels = work / "wheels"
-    _sh(
-        sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", wheels, src
+    build = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            wheels,
+            src,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
+    assert build.returncode == 0, build.stdout + build.stderr
+    # setuptools warns of config folders left out of `packages` and of deprecated metadata.
+    assert "BuildBackendWarning" not in build.stderr, build.stderr
     _sh(
         sys.executable,
         "-m",
@@ -76,7 +92,9 @@ def test_wheel_ships_configs_and_composes_from_anywhere(installed, tmp_path):
     )
     module_file, conf = where.split()
     assert "site-packages" in module_file and str(ROOT) not in module_file
-    assert Path(conf, "config.yaml").is_file() and Path(conf, "experiment", "lidar.yaml").is_file()
+    shipped = sorted(p.relative_to(conf).as_posix() for p in Path(conf).rglob("*.yaml"))
+    ours = sorted(p.relative_to(ROOT / "conf").as_posix() for p in (ROOT / "conf").rglob("*.yaml"))
+    assert shipped == ours and "experiment/lidar.yaml" in shipped and "config.yaml" in shipped
     plugins = _sh(installed, "-m", "swarmkit.core.cli", "plugins", cwd=tmp_path)
     assert "quadrotor" in plugins and "random_columns" in plugins
     cfg = _sh(installed, "-m", "swarmkit.core.cli", "config", "+experiment=lidar", cwd=tmp_path)
