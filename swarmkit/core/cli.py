@@ -21,18 +21,23 @@ EXIT_USAGE = 2
 
 @dataclass(frozen=True)
 class Command:
-    """A subcommand: ``target`` is ``module:function`` taking the argument list."""
+    """A subcommand: ``target`` is ``module:function`` taking the argument list.
+
+    ``usage`` is the argument line of a command that Hydra does not parse, printed for
+    ``-h``/``--help``; None leaves ``--help`` to Hydra (the config groups and options).
+    """
 
     name: str
     target: str
     summary: str
+    usage: str | None = None
 
 
 COMMANDS: dict[str, Command] = {}
 
 
-def command(name: str, target: str, summary: str) -> None:
-    COMMANDS[name] = Command(name, target, summary)
+def command(name: str, target: str, summary: str, usage: str | None = None) -> None:
+    COMMANDS[name] = Command(name, target, summary, usage)
 
 
 command(
@@ -54,14 +59,26 @@ command(
     "view",
     "swarmkit.core.recording:view_command",
     "open a .rrd recording in Rerun's viewer (--web: serve it to a browser)",
+    usage="<file.rrd> [--web]",
 )
-command("plugins", "swarmkit.core.cli:plugins_command", "list every registered plugin of each kind")
+command(
+    "plugins",
+    "swarmkit.core.cli:plugins_command",
+    "list every registered plugin of each kind",
+    usage="",
+)
 command(
     "config",
     "swarmkit.core.cli:config_command",
     "print the composed config for the given overrides",
+    usage="[overrides ...]",
 )
-command("bench", "swarmkit.core.bench:bench_command", "time the simulator, JIT and PPO (--quick)")
+command(
+    "bench",
+    "swarmkit.core.bench:bench_command",
+    "time the simulator, JIT and PPO (--quick)",
+    usage="[--quick] [out=bench.json] [overrides ...]",
+)
 
 
 def _usage() -> str:
@@ -91,7 +108,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_USAGE
-    module, func = COMMANDS[name].target.split(":")
+    cmd = COMMANDS[name]
+    if cmd.usage is not None and {"-h", "--help"} & set(rest):
+        print(f"usage: swarmkit {name} {cmd.usage}".rstrip() + f"\n\n{cmd.summary}")
+        return 0
+    module, func = cmd.target.split(":")
     fn: Callable[[list[str]], int | None] = getattr(importlib.import_module(module), func)
     try:
         return int(fn(rest) or 0)

@@ -11,6 +11,20 @@ def test_help_lists_subcommands():
     assert "plugins" in out.stdout and "config" in out.stdout
 
 
+def test_every_subcommand_answers_help():
+    # Hydra's own help for the commands it parses, a usage line for the others.
+    assert "Configuration groups" in swarmkit("train", "--help").stdout
+    for name, usage in [
+        ("view", "usage: swarmkit view <file.rrd> [--web]"),
+        ("plugins", "usage: swarmkit plugins"),
+        ("config", "usage: swarmkit config [overrides ...]"),
+        ("bench", "usage: swarmkit bench [--quick] [out=bench.json] [overrides ...]"),
+    ]:
+        out = swarmkit(name, "--help")
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.splitlines()[0] == usage
+
+
 def test_plugins_lists_every_kind_with_its_package():
     out = swarmkit("plugins")
     assert out.returncode == 0, out.stderr
