@@ -94,9 +94,15 @@ def summarize(ep: Episodes, env: SwarmVecEnv) -> dict[str, Any]:
         ]
     )
     dists, orders, speeds, per_episode_mean = [], [], [], []
+    # Clearance to the obstacles, as the collision check measures it: the ESDF at the
+    # agent's centre less its radius (below 0 is a collision). None without obstacles.
+    obstacles = bool(np.ptp(env.world.esdf.values) > 0.0)
+    closest = np.full(ep.n, np.nan)  # each episode's smallest clearance, m
     for w in range(ep.n):
         T = ep.length[w] + 1
         p, v = ep.positions[:T, w].astype(np.float64), ep.velocities[:T, w].astype(np.float64)
+        if obstacles:
+            closest[w] = env.world.sdf(p.reshape(-1, 3)).min() - env.params.agent_radius
         if env.n_agents > 1:
             d = pairwise_distances(p)
             dists.append(d.ravel())
@@ -126,6 +132,14 @@ def summarize(ep: Episodes, env: SwarmVecEnv) -> dict[str, Any]:
             if per_episode_mean
             else None,
         },
+        "obstacle_clearance_m": {
+            "min": float(closest.min()),
+            "successful_episodes_median": float(np.median(closest[success]))
+            if success.any()
+            else None,
+        }
+        if obstacles
+        else None,
         "order_mean": float(np.nanmean(o_all)),
         "speed_mean_m_s": float(np.nanmean(np.concatenate(speeds))),
         "track": {"name": track.name, "length_m": track.length, "waypoints": K},
@@ -190,6 +204,16 @@ def print_table(metrics: dict[str, Any], title: str) -> None:
         (
             "inter-agent distance min / mean / max [m]",
             f"{fmt(d['min'], '.2f')} / {fmt(d['mean'], '.2f')} / {fmt(d['max'], '.2f')}",
+        ),
+        *(
+            [
+                (
+                    "closest obstacle clearance, min / median of successes [m]",
+                    f"{fmt(c['min'], '.2f')} / {fmt(c['successful_episodes_median'], '.2f')}",
+                )
+            ]
+            if (c := metrics.get("obstacle_clearance_m"))
+            else []
         ),
         ("order (eq. 5.1) mean", fmt(metrics["order_mean"])),
         ("speed mean [m/s]", fmt(metrics["speed_mean_m_s"])),

@@ -36,3 +36,41 @@ def test_track_progress_fraction():
     pos = np.array([[4.0, 0, 0], [10.0, 5.0, 0], [10.0, 12.0, 0], [-3.0, 0, 0]])
     passed = np.array([0, 1, 2, 0])
     np.testing.assert_allclose(track_progress(pos, passed, start, waypoints), [0.2, 0.75, 1.0, 0.0])
+
+
+def test_obstacle_clearance_of_hand_placed_flights():
+    import swarmkit
+    from swarmkit.core.episode import OBSTACLE, SUCCESS
+    from swarmkit.core.evaluate import Episodes, summarize
+
+    env = swarmkit.make_env(["env.n_worlds=3", "env.n_agents=2", "world.n_columns=1"])
+    x, y, r = env.world.columns[0, :3]
+    away = np.array([0.6, 0.8])  # the direction the flights come from
+    # Each flight closes in on the column along `away` to a centre distance of r + 0.3 + c
+    # (clearance c) and ends there; the third one touches it (c = -0.05). The second
+    # agent follows 2 m behind.
+    T = 5
+    pos = np.full((T + 1, 3, 2, 3), np.nan, dtype=np.float32)
+    for w, c in enumerate([0.5, 0.8, -0.05]):
+        for t in range(T + 1):
+            for a in range(2):
+                d = r + 0.3 + c + 0.1 * (T - t) + 2.0 * a
+                pos[t, w, a] = (x + d * away[0], y + d * away[1], 1.5)
+    ep = Episodes(
+        positions=pos,
+        velocities=np.zeros_like(pos),
+        length=np.array([T, T, T]),
+        reason=np.array([SUCCESS, SUCCESS, OBSTACLE]),
+        waypoints_passed=np.array([[1, 1], [1, 1], [0, 0]]),
+        dt=0.02,
+    )
+    c = summarize(ep, env)["obstacle_clearance_m"]
+    # The ESDF is trilinear on a 0.1 m grid: within 2 cm of the exact distance.
+    assert abs(c["min"] - (-0.05)) < 0.02
+    assert abs(c["successful_episodes_median"] - (0.5 + 0.8) / 2) < 0.02
+
+    empty = swarmkit.make_env(
+        ["env.n_worlds=3", "env.n_agents=2", "world=empty", "sensor=lidar"]
+        + ["reward.obstacle_avoidance.variant=lidar"]
+    )
+    assert summarize(ep, empty)["obstacle_clearance_m"] is None
