@@ -128,10 +128,15 @@ class Evaluator(BaseCallback):
         m = summarize(ep, self.eval_env)
         m["timesteps"] = int(self.num_timesteps)
         for key in ("success_rate", "track_fraction", "order_mean", "speed_mean_m_s"):
-            self.logger.record(f"eval/{key}", m[key])
+            if m[key] is not None:  # order: None for a single agent
+                self.logger.record(f"eval/{key}", m[key])
         if m["completion_time_s"]["mean"] is not None:
             self.logger.record("eval/completion_time_s", m["completion_time_s"]["mean"])
-        self.logger.record("eval/inter_agent_distance_mean", m["inter_agent_distance_m"]["mean"])
+        if m["inter_agent_distance_m"] is not None:
+            distance = m["inter_agent_distance_m"]["mean"]
+            self.logger.record("eval/inter_agent_distance_mean", distance)
+        if m["obstacle_clearance_m"] is not None:
+            self.logger.record("eval/obstacle_clearance_min", m["obstacle_clearance_m"]["min"])
         for name, n in m["end_reasons"].items():
             self.logger.record(f"eval/end_{name}", n / m["episodes"])
         with open(self.run_dir / "eval_history.jsonl", "a") as f:

@@ -109,8 +109,8 @@ def summarize(ep: Episodes, env: SwarmVecEnv) -> dict[str, Any]:
             per_episode_mean.append(float(d.mean()))
             orders.append(order(v))
         speeds.append(np.linalg.norm(v, axis=-1).ravel())
-    d_all = np.concatenate(dists) if dists else np.array([np.nan])
-    o_all = np.concatenate(orders) if orders else np.array([np.nan])
+    d_all = np.concatenate(dists) if dists else None  # None: one agent, no pairs
+    o_all = np.concatenate(orders) if orders else None
     counts = {name: int((ep.reason == code).sum()) for code, name in enumerate(END_REASONS) if code}
     return {
         "episodes": int(ep.n),
@@ -128,10 +128,10 @@ def summarize(ep: Episodes, env: SwarmVecEnv) -> dict[str, Any]:
             "min": float(np.nanmin(d_all)),
             "mean": float(np.nanmean(d_all)),
             "max": float(np.nanmax(d_all)),
-            "episode_mean_range": [float(min(per_episode_mean)), float(max(per_episode_mean))]
-            if per_episode_mean
-            else None,
-        },
+            "episode_mean_range": [float(min(per_episode_mean)), float(max(per_episode_mean))],
+        }
+        if d_all is not None
+        else None,
         "obstacle_clearance_m": {
             "min": float(closest.min()),
             "successful_episodes_median": float(np.median(closest[success]))
@@ -140,7 +140,7 @@ def summarize(ep: Episodes, env: SwarmVecEnv) -> dict[str, Any]:
         }
         if obstacles
         else None,
-        "order_mean": float(np.nanmean(o_all)),
+        "order_mean": float(np.nanmean(o_all)) if o_all is not None else None,
         "speed_mean_m_s": float(np.nanmean(np.concatenate(speeds))),
         "track": {"name": track.name, "length_m": track.length, "waypoints": K},
         "n_agents": env.n_agents,
@@ -185,7 +185,7 @@ def print_table(metrics: dict[str, Any], title: str) -> None:
     table = Table(title=title)
     table.add_column("metric")
     table.add_column("value", justify="right")
-    d = metrics["inter_agent_distance_m"]
+    d = metrics["inter_agent_distance_m"] or {"min": None, "mean": None, "max": None}
     ct = metrics["completion_time_s"]
 
     def fmt(x: float | None, f: str = ".3f") -> str:

@@ -74,3 +74,28 @@ def test_obstacle_clearance_of_hand_placed_flights():
         + ["reward.obstacle_avoidance.variant=lidar"]
     )
     assert summarize(ep, empty)["obstacle_clearance_m"] is None
+
+
+def test_a_lone_agent_has_no_inter_agent_metrics_and_valid_json():
+    import json
+
+    import swarmkit
+    from swarmkit.core.episode import SUCCESS
+    from swarmkit.core.evaluate import Episodes, summarize
+
+    env = swarmkit.make_env(["env.n_worlds=2", "env.n_agents=1", "world.n_columns=1"])
+    x, y, r = env.world.columns[0, :3]
+    pos = np.zeros((4, 2, 1, 3), dtype=np.float32)
+    pos[..., 0], pos[..., 1], pos[..., 2] = x + r + 0.3 + 1.0, y, 1.5  # 1.0 m clear, at rest
+    ep = Episodes(
+        positions=pos,
+        velocities=np.zeros_like(pos),
+        length=np.array([3, 3]),
+        reason=np.array([SUCCESS, SUCCESS]),
+        waypoints_passed=np.array([[1], [1]]),
+        dt=0.02,
+    )
+    m = summarize(ep, env)
+    assert m["inter_agent_distance_m"] is None and m["order_mean"] is None
+    assert abs(m["obstacle_clearance_m"]["min"] - 1.0) < 0.02
+    json.dumps(m, allow_nan=False)  # strict JSON: no NaN stands in for "no pairs"
