@@ -19,12 +19,16 @@ ROOT = Path(__file__).resolve().parents[2]
 PLUGIN_PKG = ROOT / "tests" / "plugin_pkg"
 
 
-def _sh(*cmd: str | Path, cwd: Path | None = None) -> str:
+def _run(*cmd: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess:
     out = subprocess.run(
         [str(c) for c in cmd], cwd=cwd, capture_output=True, text=True, timeout=600
     )
     assert out.returncode == 0, f"{cmd} failed:\n{out.stdout}\n{out.stderr}"
-    return out.stdout
+    return out
+
+
+def _sh(*cmd: str | Path, cwd: Path | None = None) -> str:
+    return _run(*cmd, cwd=cwd).stdout
 
 
 @pytest.fixture(scope="module")
@@ -38,36 +42,11 @@ def installed(tmp_path_factory) -> Path:
         ignore=shutil.ignore_patterns(".git", "runs", "build", "dist", "*.egg-info", "__pycache__"),
     )
     wheels = work / "wheels"
-    build = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "--no-deps",
-            "--no-build-isolation",
-            "-w",
-            wheels,
-            src,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert build.returncode == 0, build.stdout + build.stderr
-    # setuptools warns of config folders left out of `packages` and of deprecated metadata.
-    assert "BuildBackendWarning" not in build.stderr, build.stderr
-    _sh(
-        sys.executable,
-        "-m",
-        "pip",
-        "wheel",
-        "--no-deps",
-        "--no-build-isolation",
-        "-w",
-        wheels,
-        src / "tests" / "plugin_pkg",
-    )
+    for package in (src, src / "tests" / "plugin_pkg"):
+        pip = ("-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", wheels)
+        build = _run(sys.executable, *pip, package)
+        # setuptools warns of config folders left out of `packages` and of deprecated metadata.
+        assert "BuildBackendWarning" not in build.stderr, build.stderr
     env_dir = work / "venv"
     venv.create(env_dir, with_pip=True)
     python = env_dir / "bin" / "python"
