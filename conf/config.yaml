@@ -18,6 +18,8 @@ env:
   dt: 0.02             # control step, s (thesis section 4.2.2)
   max_steps: 1500      # episode length limit, steps (thesis section 4.2.1)
   agent_radius: 0.3    # radius of the sphere that stands for a quadrotor, m (thesis Fig. 4.2)
+  collision_margin: 0.0  # m added to agent_radius by every episode rule while training;
+                       # `swarmkit eval` and `record` test at agent_radius unless it is given
   start_jitter: 0.0    # std of the noise added to each start position, m
   uninformed: []       # agents (index within a world) that do not observe the waypoint
   randomize_dynamics: true  # draw per-episode dynamics parameters (drag) at every reset

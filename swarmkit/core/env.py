@@ -34,7 +34,8 @@ class EnvParams:
     n_agents: int = 4  # agents per world, all driven by one shared policy
     dt: float = 0.02  # control step, s
     max_steps: int = 1500  # episode length limit, steps
-    agent_radius: float = 0.3  # radius of each agent's collision sphere, m
+    agent_radius: float = 0.3  # radius of the sphere that stands for an agent's body, m
+    collision_margin: float = 0.0  # extra radius while training (see SwarmVecEnv), m
     start_jitter: float = 0.0  # std of the noise added to start positions, m
     uninformed: list[int] = field(
         default_factory=list
@@ -47,6 +48,12 @@ class EnvParams:
         require(self.dt > 0, "dt", self.dt, "must be positive (s)")
         require(self.max_steps >= 1, "max_steps", self.max_steps, "must be at least 1")
         require(self.agent_radius > 0, "agent_radius", self.agent_radius, "must be positive (m)")
+        require(
+            self.collision_margin >= 0,
+            "collision_margin",
+            self.collision_margin,
+            "must be >= 0 (m); 0 flies the agents at agent_radius",
+        )
         require(self.start_jitter >= 0, "start_jitter", self.start_jitter, "must be >= 0 (m)")
         bad = [i for i in self.uninformed if not 0 <= i < self.n_agents]
         require(
@@ -80,6 +87,11 @@ class SwarmVecEnv(VecEnv):
     Arrays are batched ``(n_worlds, n_agents, ...)``: ``state`` holds every agent's
     dynamics state (the first 13 entries are p, v, q, omega), ``wp_index`` each agent's
     next waypoint, ``steps`` each world's step count in its episode.
+
+    ``collision_radius`` is ``agent_radius + collision_margin``: the sphere every rule of
+    the episode sees (collisions, reward clearances, reset and start checks). A margin
+    trains a policy to keep a berth wider than its body; ``swarmkit eval`` and ``record``
+    zero it unless given, so a policy is tested at the body's radius.
     """
 
     render_mode = None
@@ -91,9 +103,11 @@ class SwarmVecEnv(VecEnv):
         p = self.params
         W, A = p.n_worlds, p.n_agents
         self.n_worlds, self.n_agents = W, A
+        self.collision_radius = p.agent_radius + p.collision_margin
+        radius = self.collision_radius
 
         name, wparams = split_plugin(cfg.get("world"), "world", WORLDS)
-        self.world = WORLDS.build(name, wparams, "world", agent_radius=p.agent_radius, n_agents=A)
+        self.world = WORLDS.build(name, wparams, "world", agent_radius=radius, n_agents=A)
         name, dparams = split_plugin(cfg.get("dynamics"), "dynamics", DYNAMICS)
         self.dynamics = DYNAMICS.build(name, dparams, "dynamics", dt=p.dt)
         name, sparams = split_plugin(cfg.get("sensor"), "sensor", SENSORS)
@@ -103,7 +117,7 @@ class SwarmVecEnv(VecEnv):
             world=self.world,
             sensor=self.sensor,
             n_agents=A,
-            agent_radius=p.agent_radius,
+            agent_radius=radius,
             dt=p.dt,
         )
         name, rparams = split_plugin(cfg.get("reset", {"name": "start"}), "reset", RESETS)
@@ -157,7 +171,7 @@ class SwarmVecEnv(VecEnv):
             collided=self.collided_any,
             esdf=self.esdf,
             sensor=self.sensor,
-            agent_radius=p.agent_radius,
+            agent_radius=radius,
             dt=p.dt,
         )
 
@@ -178,12 +192,13 @@ class SwarmVecEnv(VecEnv):
         p = self.params
         starts = self.track.starts[: p.n_agents]
         clearance = self.world.sdf(starts)
-        margin = p.agent_radius + 3.0 * p.start_jitter
+        margin = self.collision_radius + 3.0 * p.start_jitter
         for i in np.flatnonzero(clearance < margin):
             raise ConfigError(
                 f"env: agent {i} would start at {np.round(starts[i], 3).tolist()}, "
                 f"{clearance[i]:.3f} m from an obstacle; it needs {margin:.3f} m "
-                f"(agent_radius + 3 x start_jitter): move the start or lower env.start_jitter"
+                f"(agent_radius + collision_margin + 3 x start_jitter): move the start or "
+                f"lower env.start_jitter"
             )
 
     # -- episode starts ----------------------------------------------------------------
@@ -304,7 +319,7 @@ class SwarmVecEnv(VecEnv):
             e.spacing,
             self.world.bounds_lo,
             self.world.bounds_hi,
-            self.params.agent_radius,
+            self.collision_radius,
             self.steps,
             self.params.max_steps,
             self.target,

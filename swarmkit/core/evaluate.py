@@ -94,9 +94,9 @@ def summarize(ep: Episodes, env: SwarmVecEnv) -> dict[str, Any]:
         ]
     )
     dists, orders, speeds, per_episode_mean = [], [], [], []
-    # Clearance to the obstacles, as the collision check measures it: the ESDF at the
-    # agent's centre less its radius (below 0 is a collision). None without obstacles.
-    obstacles = bool(np.ptp(env.world.esdf.values) > 0.0)
+    # Clearance to the obstacles: the ESDF at the agent's centre less its body's radius
+    # (below 0 is a collision when the env has no collision margin). None without obstacles.
+    obstacles = env.world.has_obstacles
     closest = np.full(ep.n, np.nan)  # each episode's smallest clearance, m
     for w in range(ep.n):
         T = ep.length[w] + 1
@@ -142,6 +142,7 @@ def summarize(ep: Episodes, env: SwarmVecEnv) -> dict[str, Any]:
         else None,
         "order_mean": float(np.nanmean(o_all)) if o_all is not None else None,
         "speed_mean_m_s": float(np.nanmean(np.concatenate(speeds))),
+        "collision_radius_m": env.collision_radius,
         "track": {"name": track.name, "length_m": track.length, "waypoints": K},
         "n_agents": env.n_agents,
     }
@@ -217,6 +218,7 @@ def print_table(metrics: dict[str, Any], title: str) -> None:
         ),
         ("order (eq. 5.1) mean", fmt(metrics["order_mean"])),
         ("speed mean [m/s]", fmt(metrics["speed_mean_m_s"])),
+        ("collision radius [m]", fmt(metrics["collision_radius_m"])),
     ]
     from rich.markup import escape
 
@@ -246,9 +248,9 @@ def eval_command(args: list[str]) -> int:
     import time
 
     from swarmkit.core.cli import run_hydra_app
-    from swarmkit.core.runs import expand_run
+    from swarmkit.core.runs import TEST_OVERRIDES, expand_run
 
-    run_dir, args = expand_run(args, "run")
+    run_dir, args = expand_run(args, "run", TEST_OVERRIDES)
     if run_dir is not None:
         # The evaluation's own folder lies inside the run it evaluates.
         args.append(f"hydra.run.dir={run_dir}/eval/{time.strftime('%Y-%m-%d_%H-%M-%S')}")

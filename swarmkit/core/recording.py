@@ -540,7 +540,7 @@ def _log_collisions(rec: rr.RecordingStream, env: SwarmVecEnv, f: Flight, offset
     """The collision sphere of every agent at the steps it touches something."""
     import rerun as rr
 
-    r = env.params.agent_radius
+    r = env.collision_radius
     for t, i in zip(*np.nonzero(f.collided)):
         _set_time(rec, offset + 1 + int(t), env.params.dt)
         rec.log(
@@ -716,9 +716,9 @@ def _given(args: Sequence[str], key: str) -> bool:
 def record_command(args: list[str]) -> int:
     """``swarmkit record run=<dir> | controller=<name> [episodes=1] [out=flight.rrd] [...]``."""
     from swarmkit.core.cli import run_hydra_app
-    from swarmkit.core.runs import expand_run
+    from swarmkit.core.runs import TEST_OVERRIDES, expand_run
 
-    _, args = expand_run(args, "run")
+    _, args = expand_run(args, "run", TEST_OVERRIDES)
     # The config's `episodes` (100) is sized for `swarmkit eval`; a recording is one
     # flight unless asked for more.
     if not _given(args, "episodes"):

@@ -8,7 +8,7 @@ they hold. ``eval`` and ``record`` fly either that policy or a controller plugin
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,17 +33,25 @@ def run_overrides(run_dir: Path, key: str) -> list[str]:
     return [o for o in yaml.safe_load(record.read_text()) or [] if not o.startswith(_NOT_REPLAYED)]
 
 
-def expand_run(args: list[str], key: str) -> tuple[Path | None, list[str]]:
-    """Split ``key=<run dir>`` off ``args`` and put the run's own overrides first.
+# What a test flight changes in a run's config before the user's overrides: the agents
+# fly at their body's radius, without the margin they may have trained with.
+TEST_OVERRIDES = ("env.collision_margin=0",)
+
+
+def expand_run(
+    args: list[str], key: str, then: Sequence[str] = ()
+) -> tuple[Path | None, list[str]]:
+    """Split ``key=<run dir>`` off ``args`` and put the run's own overrides first, then
+    ``then``, then the user's.
 
     Later overrides win in Hydra, so what the user types now changes what the run had.
     """
     given = [a for a in args if a.startswith(f"{key}=")]
     if not given:
-        return None, list(args)
+        return None, [*then, *args]
     run_dir = Path(given[-1].split("=", 1)[1]).expanduser().resolve()
     rest = [a for a in args if not a.startswith(f"{key}=")]
-    return run_dir, [*run_overrides(run_dir, key), *rest, f"{key}={run_dir}"]
+    return run_dir, [*run_overrides(run_dir, key), *then, *rest, f"{key}={run_dir}"]
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[Path, Path | None] | None:

@@ -62,9 +62,8 @@ class RandomAlongTrack(ResetStrategy):
             axis=-1,
         )
         flat = pos.reshape(-1, 3)
-        ok = (env.world.sdf(flat) > 2.0 * env.params.agent_radius) & env.world.inside_bounds(
-            flat, env.params.agent_radius
-        )
+        r = env.collision_radius
+        ok = (env.world.sdf(flat) > 2.0 * r) & env.world.inside_bounds(flat, r)
         ok = ok.reshape(n, env.n_agents).all(axis=1)
         chosen, pos, seg, turn = chosen[ok], pos[ok], seg[ok], turn[ok]
         if len(chosen) == 0:

@@ -8,6 +8,7 @@ collision, as is an ESDF value below the agent radius.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numba as nb
@@ -212,6 +213,11 @@ class World:
     @property
     def has_primitives(self) -> bool:
         return self.columns is not None and len(self.columns) > 0
+
+    @cached_property
+    def has_obstacles(self) -> bool:
+        """Whether anything stands in the world: its distance field is not constant."""
+        return bool(np.ptp(self.esdf.values) > 0.0)
 
     def sdf(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (m, negative inside) from ``points`` (n, 3) to the obstacles."""

@@ -184,3 +184,43 @@ def test_timeout_reason_code():
     env = swarmkit.make_env([*EMPTY, "env.n_worlds=1", "env.n_agents=1", "env.max_steps=1"])
     env.step(hover(env))
     assert env.done_reasons.tolist() == [TIMEOUT]
+
+
+def test_a_collision_margin_flies_as_a_wider_body():
+    """``agent_radius + collision_margin`` is the radius every episode rule sees."""
+    common = ["world.n_columns=20", "reset=random_along_track", "env.n_worlds=6", "seed=2"]
+    common += ["env.n_agents=3", "reward.separation.weight=-0.5"]
+    wide = swarmkit.make_env([*common, "env.agent_radius=0.35"])
+    margin = swarmkit.make_env([*common, "env.agent_radius=0.3", "env.collision_margin=0.05"])
+    assert margin.collision_radius == wide.collision_radius == 0.35
+    assert margin.params.agent_radius == 0.3
+    np.testing.assert_array_equal(wide.reset(), margin.reset())
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(120):
+        act = rng.uniform(-1, 1, (wide.num_envs, 4)) * 0.5 + hover(wide)
+        ow, rw, dw, _ = wide.step(act)
+        om, rm, dm, _ = margin.step(act)
+        np.testing.assert_array_equal(ow, om)
+        np.testing.assert_array_equal(rw, rm)
+        np.testing.assert_array_equal(dw, dm)
+        ends += int(dw.sum())
+    assert ends > 0  # the comparison went through episode ends and resets
+
+    # An agent 0.32 m from a column's surface is clear at 0.3 m and touches at 0.35 m.
+    for m, reason in ((0.0, "running"), (0.05, "obstacle")):
+        env = swarmkit.make_env(
+            ["world.n_columns=1", "env.n_worlds=1", "env.n_agents=1", f"env.collision_margin={m}"]
+        )
+        env.reset()
+        x, y, r = env.world.columns[0, :3]
+        env.state[0, 0, 0:3] = (x + r + 0.32, y, 1.5)
+        env.state[0, 0, 3:6] = 0.0
+        _, _, dones, infos = env.step(hover(env))
+        assert bool(dones[0]) == (reason != "running")
+        assert infos[0].get("end_reason", "running") == reason
+
+
+def test_a_negative_collision_margin_is_refused():
+    with pytest.raises(ConfigError, match=r"env\.collision_margin=-0\.1: must be >= 0"):
+        swarmkit.make_env(["env.collision_margin=-0.1"])

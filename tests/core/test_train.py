@@ -199,3 +199,39 @@ def test_bad_stopping_rules_are_refused(tmp_path, override, message):
     out = swarmkit("train", *TINY, override, cwd=tmp_path)
     assert out.returncode == 2
     assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def swarmkit_env(overrides: list[str]):
+    from swarmkit.core.env import make_env
+
+    return make_env([*overrides, "env.n_worlds=1"])
+
+
+def test_eval_and_record_fly_without_the_training_margin(tmp_path):
+    """A run's collision margin is dropped for a test flight unless typed again."""
+    import yaml
+
+    from swarmkit.core.runs import TEST_OVERRIDES, expand_run
+
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    trained = ["world.track=2", "env.collision_margin=0.05"]
+    (run / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(trained))
+    _, args = expand_run([f"run={run}", "seed=7"], "run", TEST_OVERRIDES)
+    assert args == [*trained, "env.collision_margin=0", "seed=7", f"run={run}"]
+    assert swarmkit_env(args[:-1]).collision_radius == 0.3
+    _, args = expand_run([f"run={run}", "env.collision_margin=0.1"], "run", TEST_OVERRIDES)
+    assert swarmkit_env(args[:-1]).collision_radius == pytest.approx(0.4)
+    # Resuming a run keeps its margin.
+    _, args = expand_run([f"resume={run}"], "resume")
+    assert swarmkit_env(args[:-1]).collision_radius == pytest.approx(0.35)
+
+
+def test_eval_reports_the_collision_radius_it_tested(tmp_path):
+    easy = ["world=empty", "world.track=line", "sensor=lidar"]
+    easy += ["reward.obstacle_avoidance.variant=lidar", "episodes=2"]
+    out = swarmkit("eval", "controller=waypoint", *easy, "env.collision_margin=0.05", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    report = json.loads(next(tmp_path.glob("runs/eval/*/eval.json")).read_text())
+    assert report["collision_radius_m"] == pytest.approx(0.35)
+    assert "collision radius [m]" in out.stdout
