@@ -21,6 +21,22 @@ def hover(env) -> np.ndarray:
     return np.tile(env.dynamics.hover_action(), (env.num_envs, 1))
 
 
+def step_in_lockstep(a, b, steps: int, spread: float, seed: int) -> int:
+    """Step two envs with the same random actions around hover; they must agree bit for
+    bit. Returns how many agents' episodes ended."""
+    rng = np.random.default_rng(seed)
+    ends = 0
+    for _ in range(steps):
+        act = rng.uniform(-1, 1, (a.num_envs, 4)) * spread + hover(a)
+        oa, ra, da, _ = a.step(act)
+        ob, rb, db, _ = b.step(act)
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(ra, rb)
+        np.testing.assert_array_equal(da, db)
+        ends += int(da.sum())
+    return ends
+
+
 def test_shapes_and_spaces():
     env = swarmkit.make_env(["env.n_worlds=3", "env.n_agents=4"])
     obs = env.reset()
@@ -121,15 +137,8 @@ def test_same_seed_same_actions_give_identical_trajectories():
     a, b = swarmkit.make_env(overrides), swarmkit.make_env(overrides)
     a.seed(5)
     b.seed(5)
-    oa, ob = a.reset(), b.reset()
-    rng = np.random.default_rng(0)
-    for _ in range(150):
-        act = rng.uniform(-1, 1, (a.num_envs, 4)) * 0.2 + hover(a)
-        oa, ra, da, _ = a.step(act)
-        ob, rb, db, _ = b.step(act)
-        np.testing.assert_array_equal(oa, ob)
-        np.testing.assert_array_equal(ra, rb)
-        np.testing.assert_array_equal(da, db)
+    np.testing.assert_array_equal(a.reset(), b.reset())
+    step_in_lockstep(a, b, steps=150, spread=0.2, seed=0)
     np.testing.assert_array_equal(a.state, b.state)
     # Another seed gives other start jitter.
     c = swarmkit.make_env(overrides)
@@ -195,16 +204,7 @@ def test_a_collision_margin_flies_as_a_wider_body():
     assert margin.collision_radius == wide.collision_radius == 0.35
     assert margin.params.agent_radius == 0.3
     np.testing.assert_array_equal(wide.reset(), margin.reset())
-    rng = np.random.default_rng(1)
-    ends = 0
-    for _ in range(120):
-        act = rng.uniform(-1, 1, (wide.num_envs, 4)) * 0.5 + hover(wide)
-        ow, rw, dw, _ = wide.step(act)
-        om, rm, dm, _ = margin.step(act)
-        np.testing.assert_array_equal(ow, om)
-        np.testing.assert_array_equal(rw, rm)
-        np.testing.assert_array_equal(dw, dm)
-        ends += int(dw.sum())
+    ends = step_in_lockstep(wide, margin, steps=120, spread=0.5, seed=1)
     assert ends > 0  # the comparison went through episode ends and resets
 
     # An agent 0.32 m from a column's surface is clear at 0.3 m and touches at 0.35 m.
