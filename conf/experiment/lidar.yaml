@@ -19,3 +19,7 @@ reward:
     weight: -0.2         # 4x the default, as in full_state: agents keep apart at the
                          # waypoints (tracks 1, 2: 96%, 100% against 94%, 94%; docs/results.md).
                          # Raising the obstacle weight as well hurt LiDAR (track 1: 56%)
+
+# Not set here: env.collision_margin=0.05 (train with 0.35 m spheres, test at 0.3 m)
+# took tracks 3 and 4 to 97%/97% and 91%/100% (two seeds each) but never learned
+# track 1 (docs/results.md, "How close they fly, and a margin in training").
