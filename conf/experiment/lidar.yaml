@@ -21,5 +21,5 @@ reward:
                          # Raising the obstacle weight as well hurt LiDAR (track 1: 56%)
 
 # Not set here: env.collision_margin=0.05 (train with 0.35 m spheres, test at 0.3 m)
-# took tracks 3 and 4 to 97%/97% and 91%/100% (two seeds each) but never learned
-# track 1 (docs/results.md, "How close they fly, and a margin in training").
+# took track 3 to 97%, 97% and 95% (three seeds) and track 4 to 91% and 100%, but
+# track 1 to 0% and 73% (docs/results.md, "How close they fly, and a margin in training").
