@@ -37,6 +37,9 @@ train:
   max_minutes: null    # stop after this much wall-clock time (the LR schedule still spans total_timesteps)
   select_top: 3        # models of the best evaluations flown again when training ends (0: none)
   select_episodes: 100 # episodes each of them and the final model fly then; the best becomes best/
+  collision_margin_final: null  # m: env.collision_margin moves linearly to this over the span
+                       # (null: constant); evaluations and the selection fly at this margin
+  collision_margin_span: [0.0, 1.0]  # fractions of total_timesteps where that change begins, ends
 
 resume: null           # `swarmkit train resume=<run dir>` continues a run
 run: null              # `swarmkit eval run=<run dir>` evaluates a run's policy

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +56,39 @@ class SwarmMetrics(BaseCallback):
                     self.logger.record(f"episodes/{name}", self.ends[code] / episodes)
             self.logger.record("episodes/count", episodes)
         self._clear()
+
+
+class MarginSchedule(BaseCallback):
+    """Moves the training env's collision margin linearly from ``start`` to ``final`` (m)
+    while training goes through ``span``, a pair of fractions of ``total_timesteps``;
+    before ``span[0]`` it is ``start``, after ``span[1]`` ``final``. Set before every
+    rollout, from the model's step count (so a resumed run goes on where it was), and
+    logged as ``train/collision_margin``.
+    """
+
+    def __init__(
+        self, start: float, final: float, span: Sequence[float], total_timesteps: int
+    ) -> None:
+        super().__init__()
+        self.start, self.final = float(start), float(final)
+        self.begin, self.end = float(span[0]), float(span[1])
+        self.total = int(total_timesteps)
+
+    def margin_at(self, timesteps: int) -> float:
+        x = timesteps / self.total
+        if x <= self.begin:
+            return self.start
+        if x >= self.end:
+            return self.final
+        return self.start + (self.final - self.start) * (x - self.begin) / (self.end - self.begin)
+
+    def _on_rollout_start(self) -> None:
+        margin = self.margin_at(self.model.num_timesteps)
+        swarm_env(self.training_env).set_collision_margin(margin)
+        self.logger.record("train/collision_margin", margin)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 class Evaluator(BaseCallback):

@@ -9,6 +9,7 @@ the next episode from the reset strategy's choice.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -112,14 +113,7 @@ class SwarmVecEnv(VecEnv):
         self.dynamics = DYNAMICS.build(name, dparams, "dynamics", dt=p.dt)
         name, sparams = split_plugin(cfg.get("sensor"), "sensor", SENSORS)
         self.sensor = SENSORS.build(name, sparams, "sensor", world=self.world, n_agents=A)
-        self.rewards = RewardManager(
-            cfg.get("reward") or {},
-            world=self.world,
-            sensor=self.sensor,
-            n_agents=A,
-            agent_radius=radius,
-            dt=p.dt,
-        )
+        self.rewards = self._reward_manager(radius)
         name, rparams = split_plugin(cfg.get("reset", {"name": "start"}), "reset", RESETS)
         self.track = self.world.track
         self._check_starts()
@@ -185,6 +179,43 @@ class SwarmVecEnv(VecEnv):
         self._record_done(np.zeros(0, dtype=np.int64))
         self.reset_worlds(np.arange(W))
         self._observe()
+
+    def _reward_manager(self, radius: float) -> RewardManager:
+        return RewardManager(
+            self.config.get("reward") or {},
+            world=self.world,
+            sensor=self.sensor,
+            n_agents=self.n_agents,
+            agent_radius=radius,
+            dt=self.params.dt,
+        )
+
+    def set_collision_margin(self, margin: float) -> None:
+        """Fly on with ``agent_radius + margin`` as the collision sphere of every rule.
+
+        For a margin that changes during training (``train.collision_margin_final``).
+        The reward terms are built again for the new radius (a term's clearances derive
+        from it); the world's track and the starts were checked at construction, so a
+        margin above the one the env was built with is refused.
+        """
+        margin = float(margin)
+        built = self.params.collision_margin
+        if not 0.0 <= margin <= built + 1e-12:
+            raise ConfigError(
+                f"collision margin {margin:g} m: must lie in [0, {built:g}] m, the margin "
+                f"this env's world and starts were checked with (env.collision_margin)"
+            )
+        radius = self.params.agent_radius + margin
+        if radius == self.collision_radius:
+            return
+        self.collision_radius = radius
+        self.rewards = self._reward_manager(radius)
+        self.ctx = dataclasses.replace(self.ctx, agent_radius=radius)
+
+    @property
+    def collision_margin(self) -> float:
+        """The margin the episode rules use now, m."""
+        return self.collision_radius - self.params.agent_radius
 
     # -- construction checks -----------------------------------------------------------
     def _check_starts(self) -> None:

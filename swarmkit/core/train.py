@@ -76,6 +76,11 @@ class TrainParams:
     max_minutes: float | None = None  # stop after this much wall-clock time (null: never)
     select_top: int = 3  # best evaluations whose models are flown again at the end (0: none)
     select_episodes: int = 100  # episodes each of them (and the final model) flies then
+    # The collision margin at the end of its span (null: env.collision_margin throughout),
+    # m; it moves linearly from env.collision_margin over the span's fractions of
+    # total_timesteps. Evaluations and the selection fly at this final margin.
+    collision_margin_final: float | None = None
+    collision_margin_span: list[float] = field(default_factory=lambda: [0.0, 1.0])
 
     def __post_init__(self) -> None:
         require(
@@ -108,6 +113,24 @@ class TrainParams:
             self.max_minutes,
             "a positive number of minutes or null",
         )
+        require(
+            self.collision_margin_final is None or self.collision_margin_final >= 0,
+            "collision_margin_final",
+            self.collision_margin_final,
+            "a margin >= 0 (m) or null (keep env.collision_margin)",
+        )
+        span = list(self.collision_margin_span)
+        require(
+            len(span) == 2 and 0.0 <= span[0] <= span[1] <= 1.0,
+            "collision_margin_span",
+            span,
+            "[begin, end]: fractions of total_timesteps with 0 <= begin <= end <= 1",
+        )
+
+    def margins(self, env_margin: float) -> tuple[float, float]:
+        """The collision margin at the start and at the end of training, m."""
+        final = self.collision_margin_final
+        return env_margin, env_margin if final is None else float(final)
 
 
 def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
@@ -142,6 +165,11 @@ def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
     )
 
 
+def with_margin(plain: dict[str, Any], margin: float) -> dict[str, Any]:
+    """``plain`` with ``env.collision_margin`` set to ``margin``."""
+    return {**plain, "env": {**plain.get("env", {}), "collision_margin": margin}}
+
+
 def set_threads(n: int) -> None:
     """Limit torch and Numba to ``n`` threads so parallel jobs do not oversubscribe."""
     import numba
@@ -157,7 +185,13 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from swarmkit.core.callbacks import Evaluator, ProgressBar, SwarmMetrics, WallClockLimit
+    from swarmkit.core.callbacks import (
+        Evaluator,
+        MarginSchedule,
+        ProgressBar,
+        SwarmMetrics,
+        WallClockLimit,
+    )
     from swarmkit.core.env import SwarmVecEnv, to_plain
     from swarmkit.core.evaluate import episodes_config
     from swarmkit.core.runs import latest_checkpoint
@@ -168,7 +202,11 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     tp: TrainParams = make_params(TrainParams, plain.get("train", {}), "train")
     set_threads(tp.threads)
 
-    env = SwarmVecEnv(plain)
+    start_margin, final_margin = tp.margins(float(plain.get("env", {}).get("collision_margin", 0)))
+    # The env checks its world and starts at the widest margin it will fly; evaluations
+    # and the selection fly at the final one.
+    env = SwarmVecEnv(with_margin(plain, max(start_margin, final_margin)))
+    plain = with_margin(plain, final_margin)
     venv = VecNormalize(
         env, norm_obs=algo.normalize_obs, norm_reward=algo.normalize_reward, gamma=algo.gamma
     )
@@ -202,7 +240,11 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         )
 
     eval_cfg = episodes_config(plain, tp.eval_episodes, EVAL_SEED_OFFSET)
-    callbacks = [SwarmMetrics()]
+    callbacks: list[Any] = [SwarmMetrics()]
+    if start_margin != final_margin:
+        callbacks.append(
+            MarginSchedule(start_margin, final_margin, tp.collision_margin_span, tp.total_timesteps)
+        )
     if tp.eval_every > 0:
         callbacks.append(
             Evaluator(

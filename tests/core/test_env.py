@@ -221,6 +221,26 @@ def test_a_collision_margin_flies_as_a_wider_body():
         assert infos[0].get("end_reason", "running") == reason
 
 
+def test_a_margin_set_during_training_flies_as_one_built_in():
+    """``set_collision_margin`` changes every rule's radius, reward clearances included."""
+    common = ["world.n_columns=20", "reset=random_along_track", "env.n_worlds=6", "seed=2"]
+    common += ["env.n_agents=3", "reward.separation.weight=-0.5"]
+    moved = swarmkit.make_env([*common, "env.collision_margin=0.05"])
+    built = swarmkit.make_env([*common, "env.collision_margin=0.02"])
+    moved.set_collision_margin(0.02)
+    assert moved.collision_radius == built.collision_radius == pytest.approx(0.32)
+    assert moved.collision_margin == pytest.approx(0.02)
+    sep = moved.rewards.terms[moved.rewards.names.index("separation")]
+    assert sep.clearance == pytest.approx(0.64)
+    for env in (moved, built):
+        env.seed(5)
+    np.testing.assert_array_equal(moved.reset(), built.reset())
+    assert step_in_lockstep(moved, built, steps=120, spread=0.5, seed=1) > 0
+    # Wider than the margin its world and starts were checked with: refused.
+    with pytest.raises(ConfigError, match=r"collision margin 0\.06 m: must lie in \[0, 0\.05\]"):
+        moved.set_collision_margin(0.06)
+
+
 def test_a_negative_collision_margin_is_refused():
     with pytest.raises(ConfigError, match=r"env\.collision_margin=-0\.1: must be >= 0"):
         swarmkit.make_env(["env.collision_margin=-0.1"])

@@ -235,3 +235,53 @@ def test_eval_reports_the_collision_radius_it_tested(tmp_path):
     report = json.loads(next(tmp_path.glob("runs/eval/*/eval.json")).read_text())
     assert report["collision_radius_m"] == pytest.approx(0.35)
     assert "collision radius [m]" in out.stdout
+
+
+def test_the_margin_schedule_is_linear_over_its_span():
+    from swarmkit.core.callbacks import MarginSchedule
+
+    down = MarginSchedule(0.05, 0.0, [0.25, 0.75], total_timesteps=4000)
+    margins = [down.margin_at(t) for t in (0, 1000, 1500, 2000, 3000, 4000)]
+    assert margins == pytest.approx([0.05, 0.05, 0.0375, 0.025, 0.0, 0.0])
+    step = MarginSchedule(0.0, 0.04, [0.5, 0.5], total_timesteps=100)
+    assert [step.margin_at(t) for t in (50, 51)] == [0.0, 0.04]
+
+
+def test_train_moves_the_margin_and_evaluates_at_the_final_one(tmp_path):
+    # 8 worlds x 2 agents x 32 steps: rollouts of 512 samples start at 0, 512, 1024 and
+    # 1536 steps, a quarter of the budget apart; the margin reaches 0 at half of it.
+    out = _train_tiny(
+        tmp_path,
+        2048,
+        "env.collision_margin=0.05",
+        "train.collision_margin_final=0",
+        "train.collision_margin_span=[0,0.5]",
+    )
+    run_dir = _run_dir(out)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(next((run_dir / "tb").iterdir())))
+    acc.Reload()
+    logged = [(e.step, e.value) for e in acc.Scalars("train/collision_margin")]
+    assert [s for s, _ in logged] == [512, 1024, 1536, 2048]
+    assert [v for _, v in logged] == pytest.approx([0.05, 0.025, 0.0, 0.0])
+    history = [json.loads(ln) for ln in (run_dir / "eval_history.jsonl").read_text().splitlines()]
+    assert [h["collision_radius_m"] for h in history] == pytest.approx([0.3, 0.3])
+    best = json.loads((run_dir / "best" / "metrics.json").read_text())
+    assert best["collision_radius_m"] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("train.collision_margin_final=-0.1", "train.collision_margin_final=-0.1: a margin >= 0"),
+        (
+            "train.collision_margin_span=[0.6,0.2]",
+            "train.collision_margin_span=[0.6, 0.2]: [begin, end]: fractions of total_timesteps",
+        ),
+    ],
+)
+def test_a_bad_margin_schedule_is_refused(tmp_path, override, message):
+    out = swarmkit("train", *TINY, override, cwd=tmp_path)
+    assert out.returncode == 2
+    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
