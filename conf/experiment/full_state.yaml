@@ -11,6 +11,12 @@ env:
 world:
   track: "1"
 
+train:
+  # Agent-steps per track, over which the learning rate decays (docs/results.md);
+  # a typed train.total_timesteps replaces the track's.
+  track_budgets: {"1": 30000000, "2": 24000000, "3": 60000000, "4": 50000000}
+  total_timesteps: ${oc.select:'train.track_budgets.${world.track}',20000000}
+
 reward:
   obstacle_avoidance:
     variant: esdf        # eq. 4.7: ESDF distance

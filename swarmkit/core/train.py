@@ -81,6 +81,9 @@ class TrainParams:
     # total_timesteps. Evaluations and the selection fly at this final margin.
     collision_margin_final: float | None = None
     collision_margin_span: list[float] = field(default_factory=lambda: [0.0, 1.0])
+    # An experiment's budget for each of its tracks (world.track -> agent-steps), read by
+    # its total_timesteps through an interpolation; a typed total_timesteps wins.
+    track_budgets: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         require(
@@ -119,6 +122,8 @@ class TrainParams:
             self.collision_margin_final,
             "a margin >= 0 (m) or null (keep env.collision_margin)",
         )
+        bad = {k: v for k, v in self.track_budgets.items() if not (isinstance(v, int) and v >= 1)}
+        require(not bad, "track_budgets", bad, "a mapping of world.track to agent-steps >= 1")
         span = list(self.collision_margin_span)
         require(
             len(span) == 2 and 0.0 <= span[0] <= span[1] <= 1.0,

@@ -58,3 +58,25 @@ def test_config_files_have_no_experiment_default():
     groups = {next(iter(d)) if isinstance(d, dict) else d for d in defaults}
     assert "experiment" not in groups
     assert {"dynamics", "sensor", "world", "reward", "reset"} <= groups
+
+
+@pytest.mark.parametrize(
+    ("experiment", "track", "steps"),
+    [("lidar", 1, 40_000_000), ("lidar", 4, 80_000_000), ("full_state", 2, 24_000_000)],
+)
+def test_the_thesis_experiments_budget_each_track(experiment, track, steps):
+    cfg = swarmkit.compose([f"+experiment={experiment}", f"world.track={track}"])
+    assert cfg.train.total_timesteps == steps
+    typed = ["train.total_timesteps=1000", f"world.track={track}"]
+    assert swarmkit.compose([f"+experiment={experiment}", *typed]).train.total_timesteps == 1000
+    # A track the experiment has no budget for trains for the default's.
+    other = [f"+experiment={experiment}", "world=empty", "world.track=line"]
+    assert swarmkit.compose(other).train.total_timesteps == 20_000_000
+
+
+def test_a_bad_track_budget_is_refused():
+    from swarmkit.core.registry import make_params
+    from swarmkit.core.train import TrainParams
+
+    with pytest.raises(ConfigError, match=r"train\.track_budgets=\{'2': 0\}: a mapping of"):
+        make_params(TrainParams, {"track_budgets": {"1": 5, "2": 0}}, "train")
