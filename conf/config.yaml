@@ -40,9 +40,9 @@ train:
   collision_margin_final: null  # m: env.collision_margin moves linearly to this over the span
                        # (null: constant); evaluations and the selection fly at this margin
   collision_margin_span: [0.0, 1.0]  # fractions of total_timesteps where that change begins, ends
-  track_budgets: {}    # world.track -> agent-steps: an experiment's budget per track, read by
-                       # its total_timesteps (conf/experiment/lidar.yaml); a typed one wins
 
+per_track: {}          # an experiment's settings for each world.track, read by its other keys
+                       # through interpolations (conf/experiment/lidar.yaml)
 resume: null           # `swarmkit train resume=<run dir>` continues a run
 run: null              # `swarmkit eval run=<run dir>` evaluates a run's policy
 checkpoint: best       # which policy of the run: best, final, latest or a model.zip path

@@ -5,17 +5,22 @@ defaults:
   - override /sensor: full_state
   - override /world: random_columns
 
+# Each track's budget (agent-steps, over which the learning rate decays); a typed
+# train.total_timesteps replaces it.
+per_track:
+  "1": {budget: 30000000}
+  "2": {budget: 24000000}
+  "3": {budget: 60000000}
+  "4": {budget: 50000000}
+
+train:
+  total_timesteps: ${oc.select:'per_track.${world.track}.budget',20000000}
+
 env:
   n_agents: 4
 
 world:
   track: "1"
-
-train:
-  # Agent-steps per track, over which the learning rate decays (docs/results.md);
-  # a typed train.total_timesteps replaces the track's.
-  track_budgets: {"1": 30000000, "2": 24000000, "3": 60000000, "4": 50000000}
-  total_timesteps: ${oc.select:'train.track_budgets.${world.track}',20000000}
 
 reward:
   obstacle_avoidance:

@@ -5,17 +5,26 @@ defaults:
   - override /sensor: lidar
   - override /world: random_columns
 
+# What each track trains with: its budget (agent-steps, over which the learning rate
+# decays) and its collision margin (m added to the 0.3 m radius in training; eval tests
+# at 0.3 m). Typed train.total_timesteps or env.collision_margin replace them. The margin
+# took track 3 from 77-93% (five seeds) to 95-97% (three), but track 1 from 96% to 0% and
+# 73%: its straight line passes a 0.79 m gap (docs/results.md, "How close they fly").
+per_track:
+  "1": {budget: 40000000, collision_margin: 0.0}
+  "2": {budget: 40000000, collision_margin: 0.0}
+  "3": {budget: 60000000, collision_margin: 0.05}
+  "4": {budget: 80000000, collision_margin: 0.05}
+
+train:
+  total_timesteps: ${oc.select:'per_track.${world.track}.budget',20000000}
+
 env:
   n_agents: 4
+  collision_margin: ${oc.select:'per_track.${world.track}.collision_margin',0.0}
 
 world:
   track: "1"
-
-train:
-  # Agent-steps per track, over which the learning rate decays (docs/results.md);
-  # a typed train.total_timesteps replaces the track's.
-  track_budgets: {"1": 40000000, "2": 40000000, "3": 60000000, "4": 80000000}
-  total_timesteps: ${oc.select:'train.track_budgets.${world.track}',20000000}
 
 reward:
   obstacle_avoidance:
@@ -25,7 +34,3 @@ reward:
     weight: -0.2         # 4x the default, as in full_state: agents keep apart at the
                          # waypoints (tracks 1, 2: 96%, 100% against 94%, 94%; docs/results.md).
                          # Raising the obstacle weight as well hurt LiDAR (track 1: 56%)
-
-# Not set here: env.collision_margin=0.05 (train with 0.35 m spheres, test at 0.3 m)
-# took track 3 to 97%, 97% and 95% (three seeds) and track 4 to 91% and 100%, but
-# track 1 to 0% and 73% (docs/results.md, "How close they fly, and a margin in training").

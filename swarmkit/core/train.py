@@ -81,9 +81,6 @@ class TrainParams:
     # total_timesteps. Evaluations and the selection fly at this final margin.
     collision_margin_final: float | None = None
     collision_margin_span: list[float] = field(default_factory=lambda: [0.0, 1.0])
-    # An experiment's budget for each of its tracks (world.track -> agent-steps), read by
-    # its total_timesteps through an interpolation; a typed total_timesteps wins.
-    track_budgets: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         require(
@@ -122,8 +119,6 @@ class TrainParams:
             self.collision_margin_final,
             "a margin >= 0 (m) or null (keep env.collision_margin)",
         )
-        bad = {k: v for k, v in self.track_budgets.items() if not (isinstance(v, int) and v >= 1)}
-        require(not bad, "track_budgets", bad, "a mapping of world.track to agent-steps >= 1")
         span = list(self.collision_margin_span)
         require(
             len(span) == 2 and 0.0 <= span[0] <= span[1] <= 1.0,
@@ -319,8 +314,14 @@ def train_command(args: list[str]) -> int:
 
 def _train_task(cfg: Any) -> None:
     from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    resolved = run_dir / "config.yaml"
+    if not resolved.exists():
+        # Hydra's .hydra/config.yaml keeps interpolations (an experiment's per-track
+        # settings); this is what the run trained with, written once by its first launch.
+        resolved.write_text(OmegaConf.to_yaml(cfg, resolve=True))
     final = train(cfg, run_dir, resume=cfg.get("resume") is not None)
     best = run_dir / "best" / "model.zip"
     print(f"run directory: {run_dir}")

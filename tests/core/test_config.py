@@ -61,22 +61,20 @@ def test_config_files_have_no_experiment_default():
 
 
 @pytest.mark.parametrize(
-    ("experiment", "track", "steps"),
-    [("lidar", 1, 40_000_000), ("lidar", 4, 80_000_000), ("full_state", 2, 24_000_000)],
+    ("experiment", "track", "steps", "margin"),
+    [
+        ("lidar", 1, 40_000_000, 0.0),
+        ("lidar", 3, 60_000_000, 0.05),
+        ("lidar", 4, 80_000_000, 0.05),
+        ("full_state", 2, 24_000_000, 0.0),
+    ],
 )
-def test_the_thesis_experiments_budget_each_track(experiment, track, steps):
+def test_the_thesis_experiments_set_each_tracks_budget_and_margin(experiment, track, steps, margin):
     cfg = swarmkit.compose([f"+experiment={experiment}", f"world.track={track}"])
-    assert cfg.train.total_timesteps == steps
-    typed = ["train.total_timesteps=1000", f"world.track={track}"]
-    assert swarmkit.compose([f"+experiment={experiment}", *typed]).train.total_timesteps == 1000
-    # A track the experiment has no budget for trains for the default's.
-    other = [f"+experiment={experiment}", "world=empty", "world.track=line"]
-    assert swarmkit.compose(other).train.total_timesteps == 20_000_000
-
-
-def test_a_bad_track_budget_is_refused():
-    from swarmkit.core.registry import make_params
-    from swarmkit.core.train import TrainParams
-
-    with pytest.raises(ConfigError, match=r"train\.track_budgets=\{'2': 0\}: a mapping of"):
-        make_params(TrainParams, {"track_budgets": {"1": 5, "2": 0}}, "train")
+    assert cfg.train.total_timesteps == steps and cfg.env.collision_margin == margin
+    typed = ["train.total_timesteps=1000", "env.collision_margin=0.01", f"world.track={track}"]
+    cfg = swarmkit.compose([f"+experiment={experiment}", *typed])
+    assert cfg.train.total_timesteps == 1000 and cfg.env.collision_margin == 0.01
+    # A track the experiment lists nothing for trains with the defaults.
+    cfg = swarmkit.compose([f"+experiment={experiment}", "world=empty", "world.track=line"])
+    assert cfg.train.total_timesteps == 20_000_000 and cfg.env.collision_margin == 0.0

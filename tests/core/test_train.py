@@ -39,6 +39,8 @@ def run_dir(tmp_path_factory) -> Path:
 
 def test_train_writes_config_checkpoints_logs_and_plots(run_dir):
     assert (run_dir / ".hydra" / "config.yaml").is_file()
+    resolved = (run_dir / "config.yaml").read_text()
+    assert "total_timesteps: 2048" in resolved and "${" not in resolved
     assert (run_dir / "final" / "model.zip").is_file() and (
         run_dir / "final" / "vecnormalize.pkl"
     ).is_file()
@@ -223,6 +225,14 @@ def test_eval_and_record_fly_without_the_training_margin(tmp_path):
     _, args = expand_run([f"run={run}", "env.collision_margin=0.1"], "run", TEST_OVERRIDES)
     assert swarmkit_env(args[:-1]).collision_radius == pytest.approx(0.4)
     # Resuming a run keeps its margin.
+    _, args = expand_run([f"resume={run}"], "resume")
+    assert swarmkit_env(args[:-1]).collision_radius == pytest.approx(0.35)
+    # The same for a margin the experiment sets for the track.
+    (run / ".hydra" / "overrides.yaml").write_text(
+        yaml.safe_dump(["+experiment=lidar", "world.track=3"])
+    )
+    _, args = expand_run([f"run={run}"], "run", TEST_OVERRIDES)
+    assert swarmkit_env(args[:-1]).collision_radius == 0.3
     _, args = expand_run([f"resume={run}"], "resume")
     assert swarmkit_env(args[:-1]).collision_radius == pytest.approx(0.35)
 
