@@ -127,11 +127,6 @@ class TrainParams:
             "[begin, end]: fractions of total_timesteps with 0 <= begin <= end <= 1",
         )
 
-    def margins(self, env_margin: float) -> tuple[float, float]:
-        """The collision margin at the start and at the end of training, m."""
-        final = self.collision_margin_final
-        return env_margin, env_margin if final is None else float(final)
-
 
 def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
     import torch.nn as nn
@@ -202,7 +197,8 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     tp: TrainParams = make_params(TrainParams, plain.get("train", {}), "train")
     set_threads(tp.threads)
 
-    start_margin, final_margin = tp.margins(float(plain.get("env", {}).get("collision_margin", 0)))
+    start_margin = float(plain.get("env", {}).get("collision_margin", 0))
+    final_margin = start_margin if tp.collision_margin_final is None else tp.collision_margin_final
     # The env checks its world and starts at the widest margin it will fly; evaluations
     # and the selection fly at the final one.
     env = SwarmVecEnv(with_margin(plain, max(start_margin, final_margin)))
