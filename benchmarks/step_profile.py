@@ -3,9 +3,10 @@
 ``python benchmarks/step_profile.py --sensor full_state --agents 16384 --threads 2
 [overrides ...]`` steps the env with random actions (so worlds crash and reset often, as
 in ``swarmkit bench``) and times every stage of ``SwarmVecEnv.step_arrays`` by wrapping
-it: the action check, dynamics, episode kernel, sensor, reward terms, reset strategy and
-the bookkeeping of finished worlds. What no stage accounts for is the NumPy glue
-between them. Wrapping adds a few hundred nanoseconds per stage and step, nothing per
+it: the action check, dynamics, episode kernel, sensor, reward terms, reset strategy,
+the bookkeeping of finished worlds, resets and the layout and track draws inside them
+(``world.layouts=per_world``, ``world.track=random``). What no stage accounts for is the
+NumPy glue between them. Wrapping adds a few hundred nanoseconds per stage and step, nothing per
 agent.
 """
 
@@ -29,41 +30,53 @@ def main() -> None:
 
     import numba
 
-    import swarmkit.core.env as env_module
-    from swarmkit.core.bench import sim_config
+    import swarmkit.core.simulation as sim_module
+    from swarmkit.apps.bench import sim_config
+    from swarmkit.core.env import SwarmVecEnv
 
     numba.set_num_threads(args.threads)
-    env = env_module.SwarmVecEnv(sim_config(args.sensor, args.agents, args.overrides))
+    env = SwarmVecEnv(sim_config(args.sensor, args.agents, args.overrides))
+    sim = env.sim
     spent: dict[str, float] = defaultdict(float)
+    # Time spent in the stages called from inside the running stage: a stage's own time
+    # excludes it (the draws inside a reset), so the stages add up to the step.
+    inner_time: list[float] = []
 
     def timed(owner, name: str, label: str) -> None:
         inner = getattr(owner, name)
 
         def wrapper(*a, **k):
+            inner_time.append(0.0)
             t0 = time.perf_counter()
-            out = inner(*a, **k)
-            spent[label] += time.perf_counter() - t0
-            return out
+            try:
+                return inner(*a, **k)
+            finally:
+                took = time.perf_counter() - t0
+                spent[label] += took - inner_time.pop()
+                if inner_time:
+                    inner_time[-1] += took
 
         setattr(owner, name, wrapper)
 
-    timed(env, "check_actions", "check actions")
-    timed(env.dynamics, "step", "dynamics")
-    timed(env_module, "episode_kernel", "episode kernel")
-    timed(env.sensor, "observe", "sensor (incl. after resets)")
-    timed(env.rewards, "compute", "rewards")
-    timed(env.reset_strategy, "after_step", "reset strategy, after step")
-    timed(env, "_record_done", "finished worlds' records")
-    timed(env, "reset_worlds", "resets")
+    # The simulation looks these up on itself and its module at every step.
+    timed(sim, "check_actions", "check actions")
+    timed(sim.dynamics, "step", "dynamics")
+    timed(sim_module, "episode_kernel", "episode kernel")
+    timed(sim.sensor, "observe", "sensor (incl. after resets)")
+    timed(sim.rewards, "compute", "rewards")
+    timed(sim.reset_strategy, "after_step", "reset strategy, after step")
+    timed(sim, "_record_done", "finished worlds' records")
+    timed(sim, "reset_worlds", "resets, besides the draws")
+    timed(sim.scene, "new_episodes", "layout and track draws")
 
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (env.num_envs, env.action_space.shape[0])).astype(np.float32)
     for _ in range(20):  # compile and warm up
-        env.step_arrays(actions)
+        sim.step_arrays(actions)
     spent.clear()
     t0 = time.perf_counter()
     for _ in range(args.steps):
-        env.step_arrays(actions)
+        sim.step_arrays(actions)
     total = time.perf_counter() - t0
     per = 1e9 / (args.steps * env.num_envs)  # ns per agent-step per second spent
     print(

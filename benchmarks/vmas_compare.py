@@ -18,7 +18,7 @@ AGENTS_PER_WORLD = 4
 
 
 def time_swarmkit(agents: int, repeats: int, min_time: float) -> dict[str, Any]:
-    from swarmkit.core.bench import best_rate
+    from swarmkit.apps.bench import best_rate
     from swarmkit.core.env import make_env
 
     env = make_env(
@@ -49,7 +49,7 @@ def time_vmas(agents: int, rays: int, repeats: int, min_time: float) -> dict[str
     import torch
     import vmas
 
-    from swarmkit.core.bench import best_rate
+    from swarmkit.apps.bench import best_rate
 
     n_envs = agents // AGENTS_PER_WORLD
     env = vmas.make_env(
@@ -88,7 +88,7 @@ def main() -> None:
     parser.add_argument("--min-time", type=float, default=0.5, help="s, per repeat")
     args = parser.parse_args()
 
-    from swarmkit.core.train import set_threads
+    from swarmkit.apps.train import set_threads
 
     set_threads(args.threads)
     sk = time_swarmkit(args.agents, args.repeats, args.min_time)

@@ -24,6 +24,24 @@ env:
   uninformed: []       # agents (index within a world) that do not observe the waypoint
   randomize_dynamics: true  # draw per-episode dynamics parameters (drag) at every reset
 
+# Added to whichever world is chosen (read by the simulation, not the world plugin):
+world:
+  layouts: shared      # shared: every parallel world flies the world's one layout (the
+                       # thesis); per_world: each draws its own from a seed (random_columns, forest)
+  regenerate_every: 1  # per_world: episodes of a world between fresh layouts
+  layout_seed: null    # null: seeds from the training stream (below 1e9); S: seeds S, S+1, ...
+                       # (from 1e9 on held out for evaluation, refused by `swarmkit train`)
+  random_track:        # world.track=random: a formation and waypoints per world and episode
+    n_waypoints: [1, 4]          # count, fewest and most waypoints
+    segment_length: [4.0, 8.0]   # m, shortest and longest segment
+    max_turn: 60.0               # deg, largest change of heading at a waypoint
+    waypoint_radius: 1.5         # m, tolerance of every waypoint
+    height: [1.5, 1.5]           # m, lowest and highest flight height
+    clearance: 1.0               # m from a fixed obstacle to a start or a waypoint centre
+    bounds_clearance: 1.0        # m from the bounds to a start or a waypoint disk
+    spacing: 1.5                 # m between neighbouring starts of the formation
+    max_tries: 200               # draws of one track before it is given up with an error
+
 train:
   total_timesteps: 20000000  # agent-steps of experience
   eval_every: 1000000  # agent-steps between deterministic evaluations (0: never)
@@ -40,12 +58,17 @@ train:
   collision_margin_final: null  # m: env.collision_margin moves linearly to this over the span
                        # (null: constant); evaluations and the selection fly at this margin
   collision_margin_span: [0.0, 1.0]  # fractions of total_timesteps where that change begins, ends
+  curriculum: null     # {param, stages, promote_at, window}: move a world generator parameter
+                       # (param: n_columns, column_radius, n_trees ... or random_track.<field>)
+                       # through stages (its unit; a value or [low, high]) when the success of
+                       # the last `window` training episodes reaches `promote_at`; docs/worlds.md
 
 per_track: {}          # an experiment's settings for each world.track, read by its other keys
                        # through interpolations (conf/experiment/lidar.yaml)
 resume: null           # `swarmkit train resume=<run dir>` continues a run
 run: null              # `swarmkit eval run=<run dir>` evaluates a run's policy
-checkpoint: best       # which policy of the run: best, final, latest or a model.zip path
+checkpoint: best       # which policy of the run: best, final, latest or the path of a .zip in it
+policy: null           # `eval`/`record`: onnx (the run's exported file) or an exported <file.onnx>
 episodes: 100          # episodes of `swarmkit eval` (and of `swarmkit record`, there default 1)
 out: flight.rrd        # recording written by `swarmkit record`
 

@@ -15,7 +15,7 @@ def swarmkit(
     full_env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
     full_env.update(env or {})
     return subprocess.run(
-        [sys.executable, "-m", "swarmkit.core.cli", *args],
+        [sys.executable, "-m", "swarmkit.apps.cli", *args],
         cwd=cwd,
         capture_output=True,
         text=True,

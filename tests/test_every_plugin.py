@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
 import swarmkit
 from swarmkit.core.config import conf_dir
@@ -39,7 +40,11 @@ def overrides_for(kind: str, name: str, mesh_world: list[str]) -> list[str]:
         )
         return [*base, *WORLD_BASE, *sel]
     if kind == "reward":
-        return base  # every term is part of the default reward mapping (checked below)
+        # A term outside the default reward mapping joins it under a key of its own.
+        default = OmegaConf.load(conf_dir() / "reward" / "default.yaml")
+        if name in default:
+            return base
+        return [*base, f"+reward.probe.term={name}", "+reward.probe.weight=1.0"]
     if kind == "controller":
         return base
     sel = [f"{kind}={name}"] if has_yaml else [f"{kind}.name={name}"]
@@ -50,7 +55,8 @@ def overrides_for(kind: str, name: str, mesh_world: list[str]) -> list[str]:
 def test_plugin_builds_and_steps(kind, name, mesh_world_overrides):
     env = swarmkit.make_env(overrides_for(kind, name, mesh_world_overrides))
     if kind == "reward":
-        assert name in env.rewards.names, f"{name} is not in conf/reward/default.yaml"
+        terms = [type(t).plugin_name for t in env.rewards.terms]
+        assert name in terms
     controller = None
     if kind == "controller":
         controller = REGISTRIES["controller"].build(name, {}, "controller", env=env)

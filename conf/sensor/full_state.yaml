@@ -2,5 +2,7 @@
 name: full_state
 n_columns: 5               # count, m nearest columns observed as centre xy - p xy, world frame
 neighbour_order: nearest   # nearest | index, order of the others' relative positions p_j - p
+n_neighbours: null         # count, the nearest others observed (null: all); a fixed count keeps
+                           # the observation's size for any swarm, missing ones a far point ahead
 pad_distance: 50.0         # m, a missing column is a point this far straight ahead
 neighbour_noise_std: 0.0   # m, std of Gaussian noise on each p_j - p (0 = off)

@@ -25,7 +25,9 @@ class Perception(NamedTuple):
     yaw: np.ndarray  # (W, A) own heading, rad
     waypoint: np.ndarray  # (W, A, 3) next waypoint minus own position, m; zeros when uninformed
     informed: np.ndarray  # (W, A) bool, whether the waypoint is observed
-    neighbours: np.ndarray  # (W, A, A - 1, 3) p_j - p of the others, m, in the sensor's order
+    # (W, A, N, 3) p_j - p of the N observed others, m, in the sensor's order: N is the
+    # sensor's k_neighbours, or A - 1 where it lists more than there are others.
+    neighbours: np.ndarray
     obstacles: np.ndarray  # (W, A, m, 3) closest obstacle points relative to the agent, m
     obstacle_valid: np.ndarray  # (W, A, m) bool, whether each point is a return
 
@@ -54,6 +56,11 @@ class Onboard:
                     f"controller: sensor {type(self.sensor).__name__} has no {block!r} block; "
                     "swarm controllers need velocity, rotation and neighbours in the observation"
                 )
+        block = self.layout["neighbours"]
+        listed = (block.stop - block.start) // 3  # sensor.n_neighbours, or A - 1 by default
+        # Slots past the other agents hold the sensor's far stand-in point, not an agent.
+        self.n_neighbours = min(listed, self.n_agents - 1)
+        self._listed = listed
 
     def perceive(self, obs: np.ndarray) -> Perception:
         W, A = self.n_worlds, self.n_agents
@@ -69,7 +76,8 @@ class Onboard:
         # Uninformed agents read exact zeros (sensor contract); an informed agent is never
         # exactly on the waypoint's centre since it aims past it.
         informed = np.any(waypoint != 0.0, axis=-1)
-        neighbours = o[..., lay["neighbours"]].reshape(W, A, A - 1, 3)
+        neighbours = o[..., lay["neighbours"]].reshape(W, A, self._listed, 3)
+        neighbours = neighbours[:, :, : self.n_neighbours]
         if "sectors" in lay:
             points, valid = self._lidar_points(o[..., lay["sectors"]], yaw)
         elif "sector_points" in lay:
@@ -180,6 +188,11 @@ class NeighbourTracks:
     kept by matching each track's predicted position to the nearest measurement
     (greedy, closest pair first). Per track: the current relative position, a smoothed
     velocity and a path history sampled every ``interval`` steps, oldest first.
+
+    ``n_neighbours`` is how many others the observation lists (``Onboard.n_neighbours``;
+    default all others). With fewer than the others (``sensor.n_neighbours``), the set
+    of the nearest changes as agents move: a track then goes on with the agent that took
+    its place, as it would for a robot that sees only its nearest neighbours.
     """
 
     def __init__(
@@ -190,8 +203,10 @@ class NeighbourTracks:
         velocity_time_constant: float,
         interval: int,
         length: int,
+        n_neighbours: int | None = None,
     ) -> None:
-        W, A, N = n_worlds, n_agents, max(n_agents - 1, 0)
+        W, A = n_worlds, n_agents
+        N = max(n_agents - 1, 0) if n_neighbours is None else int(n_neighbours)
         self.dt = float(dt)
         self.alpha = min(1.0, self.dt / max(float(velocity_time_constant), 1e-9))
         self.interval = max(int(interval), 1)

@@ -23,7 +23,7 @@ from swarmkit.controllers._geometry import (
     new_episodes,
     to_action,
 )
-from swarmkit.controllers.base import Controller
+from swarmkit.core.controller import Controller
 from swarmkit.core.errors import require
 from swarmkit.core.registry import CONTROLLERS
 
@@ -97,8 +97,9 @@ class BoidsController(Controller):
         W, A = env.n_worlds, env.n_agents
         self.onboard = Onboard(env, params.column_radius)
         self.tracks = NeighbourTracks(
-            W, A, env.params.dt, params.velocity_time_constant, interval=1, length=1
-        )
+            W, A, env.params.dt, params.velocity_time_constant, interval=1, length=1,
+            n_neighbours=self.onboard.n_neighbours,
+        )  # fmt: skip
         self.aim = WaypointAim(W, A, params.lead_distance)
         self._terms = np.zeros((W, A, len(RULES), 3))
         self._first = True

@@ -25,7 +25,7 @@ from swarmkit.controllers._geometry import (
     new_episodes,
     to_action,
 )
-from swarmkit.controllers.base import Controller
+from swarmkit.core.controller import Controller
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import CONTROLLERS
 
@@ -110,11 +110,12 @@ class PacnavController(Controller):
             )
         self.onboard = Onboard(env, params.column_radius)
         # Positions are recorded every step; the velocity estimate is not used by PACNav.
-        self.tracks = NeighbourTracks(W, A, dt, 1.0, interval, params.history_length)
+        n = self.onboard.n_neighbours
+        self.tracks = NeighbourTracks(W, A, dt, 1.0, interval, params.history_length, n)
         self.aim = WaypointAim(W, A, params.lead_distance)
         self.target = np.full((W, A), NO_TARGET, dtype=np.int64)
         self.desired_velocity = np.zeros((W, A, 3))
-        self.score = np.zeros((W, A, max(A - 1, 0)))
+        self.score = np.zeros((W, A, n))
         self._first = True
 
     def plan(self, obs: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from swarmkit.controllers.base import Controller
+from swarmkit.core.controller import Controller
 from swarmkit.core.errors import require
 from swarmkit.core.registry import CONTROLLERS
 
@@ -27,10 +27,11 @@ from swarmkit.core.registry import CONTROLLERS
 @nb.njit(cache=True, parallel=True)
 def _desired_acceleration(
     state,
-    wp_position,
-    wp_normal,
+    wp_position,  # (W, K, 3)
+    wp_normal,  # (W, K, 3)
+    n_waypoints,  # (W,)
     wp_index,
-    aim_offset,
+    aim_offset,  # (W, K, A, 3)
     lead,
     cruise,
     kp,
@@ -41,21 +42,24 @@ def _desired_acceleration(
     out,
 ):
     n_worlds, n_agents = wp_index.shape
-    n_wp = wp_position.shape[0]
     for w in nb.prange(n_worlds):
+        n_wp = n_waypoints[w]
         for a in range(n_agents):
             k = wp_index[w, a]
             if k < n_wp:
                 # Aim past the disk so the agent crosses its plane at speed; an agent that
                 # went past the plane outside the disk aims back across it.
-                rel = wp_position[k] + aim_offset[k, a] - state[w, a, 0:3]
-                side = 1.0 if np.dot(rel, wp_normal[k]) >= 0.0 else -1.0
-                err = rel + side * lead * wp_normal[k]
+                rel = wp_position[w, k] + aim_offset[w, k, a] - state[w, a, 0:3]
+                side = 1.0 if np.dot(rel, wp_normal[w, k]) >= 0.0 else -1.0
+                err = rel + side * lead * wp_normal[w, k]
             else:
                 # Done: hold the agent's own point past the last disk, clear of the others.
                 j = n_wp - 1
                 err = (
-                    wp_position[j] + aim_offset[j, a] + 2.0 * lead * wp_normal[j] - state[w, a, 0:3]
+                    wp_position[w, j]
+                    + aim_offset[w, j, a]
+                    + 2.0 * lead * wp_normal[w, j]
+                    - state[w, a, 0:3]
                 )
             v_des = kp * err
             speed = np.sqrt(np.sum(v_des**2))
@@ -110,41 +114,45 @@ class WaypointController(Controller):
 
     def __init__(self, params: Params, env) -> None:
         super().__init__(params, env)
-        self.aim_offset = self._aim_offsets()
         self._acc = np.zeros((env.n_worlds, env.n_agents, 3))
 
     def _aim_offsets(self) -> np.ndarray:
-        """(K, A, 3): each agent's own point in each waypoint's disk.
+        """(W, K, A, 3): each agent's own point in each waypoint's disk, per world.
 
         The start formation is laid into the disk: its left-right offsets stay lateral
         and its front-back offsets become up-down, so agents one behind the other at the
         start still aim at distinct points. The pattern is scaled to fit the disk.
         """
-        env = self.env
-        offsets = env.track.starts[: env.n_agents] - env.track.start_centre
-        yaw = env.track.start_yaw
-        forward = offsets @ np.array([np.cos(yaw), np.sin(yaw), 0.0]) + offsets[:, 2]
-        left = offsets @ np.array([-np.sin(yaw), np.cos(yaw), 0.0])
-        normals = env.wp_normal
+        b = self.env.worlds
+        offsets = b.starts - b.start_centre[:, None]
+        cy, sy = np.cos(b.start_yaw)[:, None], np.sin(b.start_yaw)[:, None]
+        forward = offsets[..., 0] * cy + offsets[..., 1] * sy + offsets[..., 2]
+        left = -offsets[..., 0] * sy + offsets[..., 1] * cy
+        normals = b.wp_normal
         lateral = np.cross(np.array([0.0, 0.0, 1.0]), normals)
-        norm = np.linalg.norm(lateral, axis=1, keepdims=True)
+        norm = np.linalg.norm(lateral, axis=-1, keepdims=True)
         # A vertical waypoint normal has no preferred lateral axis: take world y.
         lateral = np.where(norm > 1e-9, lateral / np.maximum(norm, 1e-12), [0.0, 1.0, 0.0])
         up = np.cross(normals, lateral)
-        aim = left[None, :, None] * lateral[:, None, :] + forward[None, :, None] * up[:, None, :]
-        spread = np.linalg.norm(aim, axis=-1).max(axis=1, keepdims=True)
-        limit = self.params.offset_fraction * env.wp_radius[:, None]
+        aim = (
+            left[:, None, :, None] * lateral[:, :, None, :]
+            + forward[:, None, :, None] * up[:, :, None, :]
+        )
+        spread = np.linalg.norm(aim, axis=-1).max(axis=2, keepdims=True)
+        limit = self.params.offset_fraction * b.wp_radius[..., None]
         scale = np.where(spread > limit, limit / np.maximum(spread, 1e-12), 1.0)
         return np.ascontiguousarray(aim * scale[..., None])
 
     def act(self, obs: np.ndarray | None = None) -> np.ndarray:
         env, p = self.env, self.params
+        # Every world's own track, which resets may have drawn anew.
         _desired_acceleration(
             env.state,
             env.wp_position,
             env.wp_normal,
+            env.n_waypoints,
             env.wp_index,
-            self.aim_offset,
+            self._aim_offsets(),
             p.lead_distance,
             p.cruise_speed,
             p.position_gain,
@@ -155,7 +163,7 @@ class WaypointController(Controller):
             self._acc,
         )
         n = env.num_envs
-        yaw = np.full(n, env.track.start_yaw)
+        yaw = np.repeat(env.worlds.start_yaw, env.n_agents)
         action = env.dynamics.acceleration_to_action(
             env.state.reshape(n, -1), self._acc.reshape(n, 3), yaw
         )

@@ -6,6 +6,9 @@
 - :class:`ParallelSwarmEnv`: a PettingZoo ``ParallelEnv`` for one world, one
   PettingZoo agent per quadrotor. When the world's episode ends every agent is done
   and ``agents`` empties until the next ``reset``.
+
+Both are faces over the :class:`~swarmkit.core.simulation.Simulation`, as SB3's
+``SwarmVecEnv`` is; they take a simulation or a ``SwarmVecEnv`` (and use its simulation).
 """
 
 from __future__ import annotations
@@ -19,31 +22,31 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from pettingzoo import ParallelEnv
 
-from swarmkit.core.env import SwarmVecEnv, make_env
+from swarmkit.core.config import compose
+from swarmkit.core.env import SwarmVecEnv
 from swarmkit.core.episode import END_REASONS, TIMEOUT
+from swarmkit.core.simulation import Simulation
 
 
 class GymVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, env: SwarmVecEnv) -> None:
+    def __init__(self, env: Simulation | SwarmVecEnv) -> None:
+        env = env.sim if isinstance(env, SwarmVecEnv) else env
         self.env = env
-        self.num_envs = env.num_envs
+        self.num_envs = env.num_agents
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
-        self.observation_space = batch_space(env.observation_space, env.num_envs)
-        self.action_space = batch_space(env.action_space, env.num_envs)
+        self.observation_space = batch_space(env.observation_space, env.num_agents)
+        self.action_space = batch_space(env.action_space, env.num_agents)
         self.render_mode = None
 
     @classmethod
     def from_overrides(cls, overrides: Sequence[str] = ()) -> GymVectorEnv:
-        return cls(make_env(overrides))
+        return cls(Simulation(compose(list(overrides))))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if seed is not None:
-            self.env.seed(seed)
-        obs = self.env.reset()
-        return obs, {}
+        return self.env.reset(seed), {}
 
     def step(self, actions):
         env = self.env
@@ -54,10 +57,10 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         timeout = np.repeat(timeout, A)
         infos: dict[str, Any] = {}
         if len(env.done_worlds):
-            final = np.zeros((env.num_envs, env.observation_space.shape[0]), dtype=np.float32)
+            final = np.zeros((env.num_agents, env.observation_space.shape[0]), dtype=np.float32)
             rows = (env.done_worlds[:, None] * A + np.arange(A)[None]).ravel()
             final[rows] = env.terminal_obs.reshape(len(rows), -1)
-            reasons = np.full(env.num_envs, "", dtype=object)
+            reasons = np.full(env.num_agents, "", dtype=object)
             reasons[rows] = np.repeat([END_REASONS[r] for r in env.done_reasons], A)
             infos = {
                 "final_obs": final,
@@ -68,7 +71,7 @@ class GymVectorEnv(gymnasium.vector.VectorEnv):
         return obs.copy(), rewards.astype(np.float64), dones & ~timeout, dones & timeout, infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.env.close()
+        pass
 
 
 class ParallelSwarmEnv(ParallelEnv):
@@ -77,7 +80,8 @@ class ParallelSwarmEnv(ParallelEnv):
     metadata = {"name": "swarmkit_swarm_v0", "render_modes": [], "is_parallelizable": True}
     render_mode = None
 
-    def __init__(self, env: SwarmVecEnv) -> None:
+    def __init__(self, env: Simulation | SwarmVecEnv) -> None:
+        env = env.sim if isinstance(env, SwarmVecEnv) else env
         if env.n_worlds != 1:
             raise ValueError(
                 f"the PettingZoo adapter wraps one world; got env.n_worlds={env.n_worlds}"
@@ -90,7 +94,7 @@ class ParallelSwarmEnv(ParallelEnv):
 
     @classmethod
     def from_overrides(cls, overrides: Sequence[str] = ()) -> ParallelSwarmEnv:
-        return cls(make_env([*overrides, "env.n_worlds=1"]))
+        return cls(Simulation(compose([*overrides, "env.n_worlds=1"])))
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Space:
         return self._obs_space
@@ -99,9 +103,7 @@ class ParallelSwarmEnv(ParallelEnv):
         return self._act_space
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self.env.seed(seed)
-        obs = self.env.reset()
+        obs = self.env.reset(seed)
         self.agents = list(self.possible_agents)
         return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
 
@@ -135,4 +137,4 @@ class ParallelSwarmEnv(ParallelEnv):
         return None
 
     def close(self) -> None:
-        self.env.close()
+        pass

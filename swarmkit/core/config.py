@@ -67,6 +67,7 @@ def compose(overrides: Sequence[str] = (), *, resolve: bool = True) -> DictConfi
     directory or creating an output folder. Errors in the overrides raise
     :class:`ConfigError` with Hydra's message.
     """
+    import yaml
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
@@ -85,8 +86,18 @@ def compose(overrides: Sequence[str] = (), *, resolve: bool = True) -> DictConfi
             cfg = hydra_compose(CONFIG_NAME, overrides=searchpath_override(extra) + rest)
     except (HydraException, OmegaConfBaseException) as exc:
         raise ConfigError(_one_line(exc)) from exc
+    except yaml.YAMLError as exc:  # a config file that is not YAML, or cut short
+        raise ConfigError(f"invalid YAML: {_one_line(exc)}") from exc
     finally:
         restore_gh_from_backup(backup)
+    if "experiment" in cfg:
+        # An experiment's settings are global; a file without the header (an empty one
+        # too) lands under `experiment`, where nothing reads it.
+        given = [o for o in rest if o.lstrip("+").startswith("experiment=")]
+        raise ConfigError(
+            f"{given[-1] if given else '+experiment'}: the experiment file is empty or does "
+            "not start with `# @package _global_`, so none of its settings would apply"
+        )
     if resolve:
         try:
             OmegaConf.resolve(cfg)

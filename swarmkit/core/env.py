@@ -1,439 +1,84 @@
-"""The swarm environment: many worlds of several agents each, stepped by Numba kernels.
+"""The simulation behind Stable-Baselines3's ``VecEnv`` interface: what users train with.
 
-``SwarmVecEnv`` is a Stable-Baselines3 ``VecEnv`` over ``n_worlds * n_agents`` agents
-that share one policy (thesis section 3.2). Agent ``i`` of the flat SB3 index is agent
-``i % n_agents`` of world ``i // n_agents``. A world ends for all its agents at once;
-its agents then report ``dones`` with the terminal observation in ``infos`` and start
-the next episode from the reset strategy's choice.
+``SwarmVecEnv`` is a thin face over :class:`~swarmkit.core.simulation.Simulation`: one
+SB3 "env" per agent of every world, sharing one policy (thesis section 3.2). A finished
+world's agents report ``dones`` with the terminal observation in ``infos`` and start the
+next episode in the same step. Everything else (arrays, plugins, episode rules) is the
+simulation's, read through this object.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
-import numba as nb
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from swarmkit.core.episode import END_REASONS, RUNNING, SUCCESS, TIMEOUT, episode_kernel
-from swarmkit.core.errors import ConfigError, require
-from swarmkit.core.registry import DYNAMICS, RESETS, SENSORS, WORLDS, make_params
-from swarmkit.core.rewards import RewardManager
-from swarmkit.rewards.base import StepContext
+from swarmkit.core.episode import END_REASONS, SUCCESS, TIMEOUT
+from swarmkit.core.simulation import EnvParams, Simulation, split_plugin, to_plain
 
-
-@dataclass
-class EnvParams:
-    """The ``env`` config group: sizes, timing and episode rules."""
-
-    n_worlds: int = 64  # worlds simulated in parallel
-    n_agents: int = 4  # agents per world, all driven by one shared policy
-    dt: float = 0.02  # control step, s
-    max_steps: int = 1500  # episode length limit, steps
-    agent_radius: float = 0.3  # radius of the sphere that stands for an agent's body, m
-    collision_margin: float = 0.0  # extra radius while training (see SwarmVecEnv), m
-    start_jitter: float = 0.0  # std of the noise added to start positions, m
-    uninformed: list[int] = field(
-        default_factory=list
-    )  # agents (index in a world) without waypoint
-    randomize_dynamics: bool = True  # draw per-episode dynamics parameters (drag) at resets
-
-    def __post_init__(self) -> None:
-        require(self.n_worlds >= 1, "n_worlds", self.n_worlds, "must be at least 1")
-        require(self.n_agents >= 1, "n_agents", self.n_agents, "must be at least 1")
-        require(self.dt > 0, "dt", self.dt, "must be positive (s)")
-        require(self.max_steps >= 1, "max_steps", self.max_steps, "must be at least 1")
-        require(self.agent_radius > 0, "agent_radius", self.agent_radius, "must be positive (m)")
-        require(
-            self.collision_margin >= 0,
-            "collision_margin",
-            self.collision_margin,
-            "must be >= 0 (m); 0 flies the agents at agent_radius",
-        )
-        require(self.start_jitter >= 0, "start_jitter", self.start_jitter, "must be >= 0 (m)")
-        bad = [i for i in self.uninformed if not 0 <= i < self.n_agents]
-        require(
-            not bad,
-            "uninformed",
-            self.uninformed,
-            f"agent indices must lie in 0..{self.n_agents - 1}",
-        )
-
-
-def split_plugin(cfg: Mapping[str, Any] | None, where: str, registry) -> tuple[str, dict]:
-    """Split a plugin's config into its registry name and its parameters."""
-    if cfg is None or "name" not in cfg:
-        raise ConfigError(f"{where}: missing `name`; choose one of {', '.join(registry.names())}")
-    params = {k: v for k, v in cfg.items() if k != "name"}
-    return str(cfg["name"]), params
-
-
-def to_plain(cfg: Any) -> dict:
-    """A resolved OmegaConf config (or a mapping) as plain Python containers."""
-    from omegaconf import DictConfig, OmegaConf
-
-    if isinstance(cfg, DictConfig):
-        return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
-    return dict(cfg)
+__all__ = ["EnvParams", "Simulation", "SwarmVecEnv", "make_env", "split_plugin", "to_plain"]
 
 
 class SwarmVecEnv(VecEnv):
-    """A batch of swarm worlds behind Stable-Baselines3's ``VecEnv`` interface.
+    """``n_worlds * n_agents`` agents of a :class:`Simulation` as SB3 vectorized envs.
 
-    Arrays are batched ``(n_worlds, n_agents, ...)``: ``state`` holds every agent's
-    dynamics state (the first 13 entries are p, v, q, omega), ``wp_index`` each agent's
-    next waypoint, ``steps`` each world's step count in its episode.
-
-    ``collision_radius`` is ``agent_radius + collision_margin``: the sphere every rule of
-    the episode sees (collisions, reward clearances, reset and start checks). A margin
-    trains a policy to keep a berth wider than its body; ``swarmkit eval`` and ``record``
-    zero it unless given, so a policy is tested at the body's radius.
+    Built from a config mapping or around an existing simulation. Attributes this class
+    does not define (``state``, ``world``, ``sensor``, ``rewards``, ``step_arrays`` ...)
+    are the simulation's.
     """
 
     render_mode = None
 
-    def __init__(self, cfg: Mapping[str, Any]) -> None:
-        cfg = to_plain(cfg)
-        self.config = cfg
-        self.params: EnvParams = make_params(EnvParams, cfg.get("env", {}), "env")
-        p = self.params
-        W, A = p.n_worlds, p.n_agents
-        self.n_worlds, self.n_agents = W, A
-        self.collision_radius = p.agent_radius + p.collision_margin
-        radius = self.collision_radius
+    def __init__(self, cfg: Mapping[str, Any] | Simulation) -> None:
+        self.sim = cfg if isinstance(cfg, Simulation) else Simulation(cfg)
+        super().__init__(self.sim.num_agents, self.sim.observation_space, self.sim.action_space)
+        self._actions = None
 
-        name, wparams = split_plugin(cfg.get("world"), "world", WORLDS)
-        self.world = WORLDS.build(name, wparams, "world", agent_radius=radius, n_agents=A)
-        name, dparams = split_plugin(cfg.get("dynamics"), "dynamics", DYNAMICS)
-        self.dynamics = DYNAMICS.build(name, dparams, "dynamics", dt=p.dt)
-        name, sparams = split_plugin(cfg.get("sensor"), "sensor", SENSORS)
-        self.sensor = SENSORS.build(name, sparams, "sensor", world=self.world, n_agents=A)
-        self.rewards = self._reward_manager(radius)
-        name, rparams = split_plugin(cfg.get("reset", {"name": "start"}), "reset", RESETS)
-        self.track = self.world.track
-        self._check_starts()
+    def __getattr__(self, name: str) -> Any:
+        # Only reached for names this object lacks: the simulation's arrays and parts.
+        sim = self.__dict__.get("sim")
+        if sim is None:
+            raise AttributeError(name)
+        return getattr(sim, name)
 
-        self.seed_value = int(cfg.get("seed", 0))
-        self.rng = np.random.default_rng(self.seed_value)
-
-        sd = self.dynamics.state_dim
-        self.state = np.zeros((W, A, sd))
-        self.episode_params = np.zeros((W, A, self.dynamics.n_episode_params))
-        self.wp_index = np.zeros((W, A), dtype=np.int64)
-        self.steps = np.zeros(W, dtype=np.int64)
-        self.informed = np.ones((W, A), dtype=bool)
-        self.informed[:, p.uninformed] = False
-        self.episode_return = np.zeros((W, A))
-        self.episode_start_time = np.full(W, time.time())
-
-        self.wp_position = np.ascontiguousarray(self.track.positions)
-        self.wp_normal = np.ascontiguousarray(self.track.normals)
-        self.wp_radius = np.ascontiguousarray(self.track.radii)
-        self.n_waypoints = len(self.wp_radius)
-
-        self.prev_position = np.zeros((W, A, 3))
-        self.target = np.zeros((W, A, 3))
-        self.target_radius = np.zeros((W, A))
-        self.next_target = np.zeros((W, A, 3))
-        self.active = np.zeros((W, A), dtype=bool)
-        self.passed = np.zeros((W, A), dtype=bool)
-        self.pass_point = np.zeros((W, A, 3))
-        self.collided = np.zeros((W, A), dtype=np.int8)
-        self.collided_any = np.zeros((W, A), dtype=bool)
-        self.esdf = np.zeros((W, A))
-        self.reason = np.zeros(W, dtype=np.int8)
-        self.min_distance = np.zeros(W)
-        self.obs = np.zeros((W, A, self.sensor.obs_dim), dtype=np.float32)
-        self.reward = np.zeros((W, A))
-        self._all_worlds = np.arange(W, dtype=np.int64)
-        self.ctx = StepContext(
-            position=self.state[..., 0:3],
-            prev_position=self.prev_position,
-            velocity=self.state[..., 3:6],
-            quaternion=self.state[..., 6:10],
-            omega=self.state[..., 10:13],
-            target=self.target,
-            target_radius=self.target_radius,
-            active=self.active,
-            passed=self.passed,
-            pass_point=self.pass_point,
-            collided=self.collided_any,
-            esdf=self.esdf,
-            sensor=self.sensor,
-            agent_radius=radius,
-            dt=p.dt,
-        )
-
-        self.reset_strategy = RESETS.build(name, rparams, "reset", env=self)
-
-        obs_space = spaces.Box(-np.inf, np.inf, (self.sensor.obs_dim,), np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (self.dynamics.action_dim,), np.float32)
-        super().__init__(W * A, obs_space, act_space)
-        self._actions: np.ndarray | None = None
-        self._clipped: np.ndarray | None = None
-        self._record_done(np.zeros(0, dtype=np.int64))
-        self.reset_worlds(np.arange(W))
-        self._observe()
-
-    def _reward_manager(self, radius: float) -> RewardManager:
-        return RewardManager(
-            self.config.get("reward") or {},
-            world=self.world,
-            sensor=self.sensor,
-            n_agents=self.n_agents,
-            agent_radius=radius,
-            dt=self.params.dt,
-        )
-
-    def set_collision_margin(self, margin: float) -> None:
-        """Fly on with ``agent_radius + margin`` as the collision sphere of every rule.
-
-        For a margin that changes during training (``train.collision_margin_final``).
-        The reward terms are built again for the new radius (a term's clearances derive
-        from it); the world's track and the starts were checked at construction, so a
-        margin above the one the env was built with is refused.
-        """
-        margin = float(margin)
-        built = self.params.collision_margin
-        if not 0.0 <= margin <= built + 1e-12:
-            raise ConfigError(
-                f"collision margin {margin:g} m: must lie in [0, {built:g}] m, the margin "
-                f"this env's world and starts were checked with (env.collision_margin)"
-            )
-        radius = self.params.agent_radius + margin
-        if radius == self.collision_radius:
-            return
-        self.collision_radius = radius
-        self.rewards = self._reward_manager(radius)
-        self.ctx = dataclasses.replace(self.ctx, agent_radius=radius)
-
-    @property
-    def collision_margin(self) -> float:
-        """The margin the episode rules use now, m."""
-        return self.collision_radius - self.params.agent_radius
-
-    # -- construction checks -----------------------------------------------------------
-    def _check_starts(self) -> None:
-        """Refuse starts that put an agent inside (or, with jitter, near) an obstacle."""
-        p = self.params
-        starts = self.track.starts[: p.n_agents]
-        clearance = self.world.sdf(starts)
-        margin = self.collision_radius + 3.0 * p.start_jitter
-        for i in np.flatnonzero(clearance < margin):
-            raise ConfigError(
-                f"env: agent {i} would start at {np.round(starts[i], 3).tolist()}, "
-                f"{clearance[i]:.3f} m from an obstacle; it needs {margin:.3f} m "
-                f"(agent_radius + collision_margin + 3 x start_jitter): move the start or "
-                f"lower env.start_jitter"
-            )
-
-    # -- episode starts ----------------------------------------------------------------
-    def start_positions(self, n: int) -> np.ndarray:
-        """``n`` swarms' start positions (n, A, 3) with the configured jitter."""
-        starts = np.broadcast_to(self.track.starts[: self.n_agents], (n, self.n_agents, 3))
-        if self.params.start_jitter > 0:
-            noise = self.rng.normal(0.0, self.params.start_jitter, (n, self.n_agents, 3))
-            starts = starts + np.clip(
-                noise, -3 * self.params.start_jitter, 3 * self.params.start_jitter
-            )
-        return np.array(starts)
-
-    def draw_episode_params(self, n: int) -> np.ndarray:
-        if self.params.randomize_dynamics:
-            flat = self.dynamics.sample_episode_params(self.rng, n * self.n_agents)
-        else:
-            flat = self.dynamics.default_episode_params(n * self.n_agents)
-        return flat.reshape(n, self.n_agents, -1)
-
-    def start_swarms(self, worlds: np.ndarray) -> None:
-        """Put ``worlds`` at the track's start (what every reset strategy falls back to)."""
-        n = len(worlds)
-        if n == 0:
-            return
-        pos = self.start_positions(n).reshape(-1, 3)
-        yaw = np.full(pos.shape[0], self.track.start_yaw)
-        self.state[worlds] = self.dynamics.initial_state(pos, yaw).reshape(n, self.n_agents, -1)
-        self.wp_index[worlds] = 0
-
-    def reset_worlds(self, worlds: np.ndarray) -> None:
-        """Start a new episode in ``worlds`` as the reset strategy decides."""
-        worlds = np.asarray(worlds, dtype=np.int64)
-        if len(worlds) == 0:
-            return
-        self.episode_params[worlds] = self.draw_episode_params(len(worlds))
-        self.reset_strategy.reset(worlds)
-        self.steps[worlds] = 0
-        self.episode_return[worlds] = 0.0
-        self.episode_start_time[worlds] = time.time()
-        self.prev_position[worlds] = self.state[worlds, :, 0:3]
-
-    def _observe(self, worlds: np.ndarray | None = None) -> None:
-        """Observe every world, or only ``worlds`` (those just reset)."""
-        # Observations point at the waypoint each agent flies to next.
-        from swarmkit.core.episode import targets_kernel
-
-        targets_kernel(
-            self.wp_position,
-            self.wp_radius,
-            self.wp_index,
-            self._all_worlds if worlds is None else worlds,
-            self.next_target,
-            self.target_radius,
-        )
-        if worlds is None:
-            self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)
-            return
-        self.sensor.observe_worlds(
-            worlds, self.state, self.next_target, self.informed, self.obs, rng=self.rng
-        )
-
-    # -- stepping ----------------------------------------------------------------------
-    def check_actions(self, actions: np.ndarray) -> np.ndarray:
-        """Actions as a contiguous (W, A, action_dim) float64 array in [-1, 1].
-
-        The array is the env's own buffer, overwritten by the next call.
-
-        Values outside [-1, 1] are clipped (SB3's PPO samples unbounded Gaussians and
-        clips the same way); NaN or infinite values are refused, naming the agent.
-        """
-        a = np.asarray(actions)
-        if a.dtype != np.float32 and a.dtype != np.float64:
-            a = a.astype(np.float64)
-        ad = self.dynamics.action_dim
-        if a.size != self.num_envs * ad:
-            raise ValueError(
-                f"actions have shape {a.shape}; expected ({self.num_envs}, {ad}) "
-                f"for {self.n_worlds} worlds x {self.n_agents} agents"
-            )
-        if self._clipped is None:
-            self._clipped = np.empty((self.n_worlds, self.n_agents, ad))
-        bad = _clip_actions(a.reshape(-1, ad), self._clipped.reshape(-1, ad))
-        if bad >= 0:
-            raise ValueError(
-                f"action of agent {bad} (world {bad // self.n_agents}, agent "
-                f"{bad % self.n_agents}) is {a.reshape(-1, ad)[bad].tolist()}; actions must "
-                f"be finite (values outside [-1, 1] are clipped)"
-            )
-        return self._clipped
-
-    def step_arrays(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One step of every world without building SB3's ``infos``.
-
-        Returns the observations (W*A, obs_dim) float32 (for finished worlds, the first
-        of the next episode), rewards (W*A,) and dones (W*A,). The finished worlds, their
-        end reasons and terminal observations are in ``self.done_worlds``,
-        ``self.done_reasons`` and ``self.terminal_obs``.
-        """
-        a = self.check_actions(actions)
-        W, A = self.n_worlds, self.n_agents
-        _save_positions(self.state, self.prev_position)
-        self.dynamics.step(
-            self.state.reshape(W * A, -1),
-            a.reshape(W * A, -1),
-            self.episode_params.reshape(W * A, -1),
-        )
-        e = self.world.esdf
-        episode_kernel(
-            self.state,
-            self.prev_position,
-            self.wp_position,
-            self.wp_normal,
-            self.wp_radius,
-            self.wp_index,
-            e.values,
-            e.origin,
-            e.spacing,
-            self.world.bounds_lo,
-            self.world.bounds_hi,
-            self.collision_radius,
-            self.steps,
-            self.params.max_steps,
-            self.target,
-            self.target_radius,
-            self.active,
-            self.passed,
-            self.pass_point,
-            self.collided,
-            self.esdf,
-            self.next_target,
-            self.reason,
-            self.min_distance,
-        )
-        np.not_equal(self.collided, 0, out=self.collided_any)
-        self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)
-        self.rewards.compute(self.ctx, self.reward)
-        self.episode_return += self.reward
-        self.reset_strategy.after_step(self.passed, self.reason)
-
-        done_worlds = np.flatnonzero(self.reason != RUNNING)
-        self._record_done(done_worlds)
-        if len(done_worlds):
-            self.reset_worlds(done_worlds)
-            self._observe(done_worlds)
-        dones = np.zeros((W, A), dtype=bool)
-        dones[done_worlds] = True
-        return (
-            self.obs.reshape(W * A, -1),
-            self.reward.reshape(-1).astype(np.float32),
-            dones.reshape(-1),
-        )
-
-    def _record_done(self, done_worlds: np.ndarray) -> None:
-        """Keep what finished worlds looked like before their reset (for infos, evaluation)."""
-        self.done_worlds = done_worlds
-        self.done_reasons = self.reason[done_worlds].copy()
-        self.terminal_obs = self.obs[done_worlds].copy()
-        self.terminal_state = self.state[done_worlds].copy()
-        self.done_steps = self.steps[done_worlds].copy()
-        self.done_returns = self.episode_return[done_worlds].copy()
-        self.done_waypoints = self.wp_index[done_worlds].copy()
-        self.done_collided = self.collided[done_worlds].copy()
-
-    # -- VecEnv ------------------------------------------------------------------------
     def reset(self):
         seed = self._seeds[0]
-        if seed is not None:
-            self.seed_value = int(seed)
-            self.rng = np.random.default_rng(self.seed_value)
-            self.reset_strategy.clear()
-        self.reset_worlds(np.arange(self.n_worlds))
-        self._observe()
+        obs = self.sim.reset(seed)
         self._reset_seeds()
         self._reset_options()
-        return self.obs.reshape(self.num_envs, -1).copy()
+        return obs
 
-    def step_async(self, actions: np.ndarray) -> None:
+    def step_async(self, actions) -> None:
         self._actions = actions
 
     def step_wait(self):
         assert self._actions is not None, "step_async must be called before step_wait"
-        obs, rewards, dones = self.step_arrays(self._actions)
+        sim = self.sim
+        obs, rewards, dones = sim.step_arrays(self._actions)
         self._actions = None
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         now = time.time()
-        A = self.n_agents
+        A = sim.n_agents
         # Only finished worlds carry information; this loop runs over their agents.
-        for j, w in enumerate(self.done_worlds):
-            reason = int(self.done_reasons[j])
+        for j, w in enumerate(sim.done_worlds):
+            reason = int(sim.done_reasons[j])
             for a in range(A):
                 infos[w * A + a] = {
-                    "terminal_observation": self.terminal_obs[j, a],
+                    "terminal_observation": sim.terminal_obs[j, a],
                     "TimeLimit.truncated": reason == TIMEOUT,
                     "end_reason": END_REASONS[reason],
                     "is_success": reason == SUCCESS,
-                    "waypoints_passed": int(self.done_waypoints[j, a]),
-                    "collided": END_REASONS[self.done_collided[j, a]]
-                    if self.done_collided[j, a]
+                    "waypoints_passed": int(sim.done_waypoints[j, a]),
+                    "collided": END_REASONS[sim.done_collided[j, a]]
+                    if sim.done_collided[j, a]
                     else None,
                     "episode": {
-                        "r": float(self.done_returns[j, a]),
-                        "l": int(self.done_steps[j]),
-                        "t": now - float(self.episode_start_time[w]),
+                        "r": float(sim.done_returns[j, a]),
+                        "l": int(sim.done_steps[j]),
+                        "t": now - float(sim.episode_start_time[w]),
                     },
                 }
         return obs.copy(), rewards, dones, infos
@@ -448,7 +93,9 @@ class SwarmVecEnv(VecEnv):
         return [getattr(self, attr_name)] * len(self._indices(indices))
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self, attr_name, value)
+        # A name of the simulation's is set there, where the step reads it.
+        own = attr_name in self.__dict__ or not hasattr(self.sim, attr_name)
+        setattr(self if own else self.sim, attr_name, value)
 
     def env_method(
         self, method_name: str, *method_args, indices=None, **method_kwargs
@@ -465,48 +112,25 @@ class SwarmVecEnv(VecEnv):
         self._seeds = [seed + i for i in range(self.num_envs)]
         return self._seeds
 
-    # -- conveniences ------------------------------------------------------------------
-    @property
-    def positions(self) -> np.ndarray:
-        return self.state[..., 0:3]
 
-    @property
-    def velocities(self) -> np.ndarray:
-        return self.state[..., 3:6]
-
-    def reward_term_values(self) -> dict[str, np.ndarray]:
-        """The weighted value of each reward term in the last step, (W, A) each."""
-        return self.rewards.last_terms()
+def _override_value(value: Any) -> str:
+    """A Python value as Hydra override syntax."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if value is None:
+        return "null"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_override_value(v) for v in value) + "]"
+    return str(value)
 
 
-def make_env(overrides: Sequence[str] = (), **kwargs: Any) -> SwarmVecEnv:
-    """Compose the configs with ``overrides`` (as the CLI does) and build the env."""
+def make_env(overrides: Sequence[str] = (), **values: Any) -> SwarmVecEnv:
+    """Compose the configs with ``overrides`` (as the CLI does) and build the env.
+
+    Keyword arguments are more overrides, ``key=value`` by the config key:
+    ``make_env(["sensor=lidar"], seed=3, **{"env.n_worlds": 8})``.
+    """
     from swarmkit.core.config import compose
 
-    cfg = compose(list(overrides))
-    return SwarmVecEnv(cfg, **kwargs)
-
-
-@nb.njit(cache=True)
-def _clip_actions(actions, out):
-    """Copy ``actions`` (n, d) into ``out`` as float64 clipped to [-1, 1], in one pass.
-
-    Returns the first row holding NaN or inf, or -1 when every value is finite.
-    """
-    for i in range(actions.shape[0]):
-        for j in range(actions.shape[1]):
-            v = float(actions[i, j])
-            if not np.isfinite(v):
-                return i
-            out[i, j] = min(max(v, -1.0), 1.0)
-    return -1
-
-
-@nb.njit(cache=True, parallel=True)
-def _save_positions(state, out):
-    """``out[:] = state[..., 0:3]``, in parallel (NumPy's strided copy takes twice as long)."""
-    for w in nb.prange(state.shape[0]):
-        for a in range(state.shape[1]):
-            out[w, a, 0] = state[w, a, 0]
-            out[w, a, 1] = state[w, a, 1]
-            out[w, a, 2] = state[w, a, 2]
+    extra = [f"{key}={_override_value(value)}" for key, value in values.items()]
+    return SwarmVecEnv(compose([*overrides, *extra]))

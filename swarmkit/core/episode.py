@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from swarmkit.worlds.base import esdf_point
+from swarmkit.core.world import obstacle_distance
 
 # End reasons of a world's episode, shared with the env's infos and evaluation.
 RUNNING = 0
@@ -49,15 +49,19 @@ def _crosses_disk(p0, p1, centre, normal, radius, point_out):
 def episode_kernel(
     state,  # (W, A, sd) after the dynamics step
     prev_position,  # (W, A, 3) before the step
-    wp_position,  # (K, 3)
-    wp_normal,  # (K, 3)
-    wp_radius,  # (K,)
+    wp_position,  # (W, K, 3) each world's waypoints
+    wp_normal,  # (W, K, 3)
+    wp_radius,  # (W, K)
+    n_waypoints,  # (W,) waypoints in use per world
     wp_index,  # (W, A) int64, next waypoint of each agent; updated in place
-    esdf_values,
-    esdf_origin,
-    esdf_spacing,
-    bounds_lo,
-    bounds_hi,
+    layout,  # (W,) int64 each world's layout row
+    columns,  # (L, C, 5) each layout's columns, sorted by x where there are no grids
+    max_radius,  # (L,) largest column radius of each layout, m
+    grids,  # (L, nx, ny, nz) each layout's ESDF, or (0, 2, 2, 2) for exact columns
+    grid_origin,
+    grid_spacing,
+    bounds_lo,  # (L, 3)
+    bounds_hi,  # (L, 3)
     agent_radius,
     steps,  # (W,) int64 steps taken in the episode; updated in place
     max_steps,
@@ -74,8 +78,10 @@ def episode_kernel(
     min_distance,  # (W,) smallest distance between two agents, m
 ):
     n_worlds, n_agents = wp_index.shape
-    n_wp = wp_position.shape[0]
     for w in nb.prange(n_worlds):
+        n_wp = n_waypoints[w]
+        lo = bounds_lo[layout[w]]
+        hi = bounds_hi[layout[w]]
         any_obstacle = False
         any_agent = False
         any_bounds = False
@@ -84,17 +90,17 @@ def episode_kernel(
             k = wp_index[w, a]
             kk = min(k, n_wp - 1)
             for d in range(3):
-                target[w, a, d] = wp_position[kk, d]
-            target_radius[w, a] = wp_radius[kk]
+                target[w, a, d] = wp_position[w, kk, d]
+            target_radius[w, a] = wp_radius[w, kk]
             active[w, a] = k < n_wp
             passed[w, a] = False
             if k < n_wp:
                 if _crosses_disk(
                     prev_position[w, a],
                     state[w, a, 0:3],
-                    wp_position[k],
-                    wp_normal[k],
-                    wp_radius[k],
+                    wp_position[w, k],
+                    wp_normal[w, k],
+                    wp_radius[w, k],
                     pass_point[w, a],
                 ):
                     passed[w, a] = True
@@ -103,24 +109,28 @@ def episode_kernel(
                 all_done = False
             kn = min(wp_index[w, a], n_wp - 1)
             for d in range(3):
-                next_target[w, a, d] = wp_position[kn, d]
+                next_target[w, a, d] = wp_position[w, kn, d]
 
             x = state[w, a, 0]
             y = state[w, a, 1]
             z = state[w, a, 2]
-            dist = esdf_point(esdf_values, esdf_origin, esdf_spacing, x, y, z)
+            dist = obstacle_distance(
+                layout, columns, max_radius, grids, grid_origin, grid_spacing, w, x, y, z
+            )
             esdf[w, a] = dist
             collided[w, a] = 0
             if dist < agent_radius:
                 collided[w, a] = OBSTACLE
                 any_obstacle = True
-            elif (
-                x - agent_radius < bounds_lo[0]
-                or y - agent_radius < bounds_lo[1]
-                or z - agent_radius < bounds_lo[2]
-                or x + agent_radius > bounds_hi[0]
-                or y + agent_radius > bounds_hi[1]
-                or z + agent_radius > bounds_hi[2]
+            elif not (
+                # Written as "inside", so that a position that is not a number (a
+                # diverged state) fails it and ends the episode instead of running on.
+                x - agent_radius >= lo[0]
+                and y - agent_radius >= lo[1]
+                and z - agent_radius >= lo[2]
+                and x + agent_radius <= hi[0]
+                and y + agent_radius <= hi[1]
+                and z + agent_radius <= hi[2]
             ):
                 collided[w, a] = BOUNDS
                 any_bounds = True
@@ -158,14 +168,14 @@ def episode_kernel(
 
 
 @nb.njit(cache=True, parallel=True)
-def targets_kernel(wp_position, wp_radius, wp_index, worlds, target, target_radius):
+def targets_kernel(wp_position, wp_radius, n_waypoints, wp_index, worlds, target, target_radius):
     """The waypoint each agent of ``worlds`` flies to, from its waypoint index (after resets)."""
     n_agents = wp_index.shape[1]
-    n_wp = wp_position.shape[0]
     for j in nb.prange(worlds.shape[0]):
         w = worlds[j]
+        n_wp = n_waypoints[w]
         for a in range(n_agents):
             k = min(wp_index[w, a], n_wp - 1)
             for d in range(3):
-                target[w, a, d] = wp_position[k, d]
-            target_radius[w, a] = wp_radius[k]
+                target[w, a, d] = wp_position[w, k, d]
+            target_radius[w, a] = wp_radius[w, k]

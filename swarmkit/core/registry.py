@@ -199,6 +199,10 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
+        given = [a for a in args if a is not type(None)]
+        if len(given) == 1 and dataclasses.is_dataclass(given[0]):
+            # An optional group of parameters: its own error names the key inside it.
+            return _coerce(value, given[0], key)
         errors = []
         for arg in args:
             if arg is type(None):

@@ -13,9 +13,10 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from swarmkit.core.dynamics import KINEMATIC_DIM, Dynamics
 from swarmkit.core.errors import require
 from swarmkit.core.registry import DYNAMICS
-from swarmkit.dynamics.base import KINEMATIC_DIM, Dynamics, yaw_quaternion
+from swarmkit.dynamics.base import yaw_quaternion
 
 
 @dataclass

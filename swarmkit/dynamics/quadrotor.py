@@ -22,9 +22,10 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from swarmkit.core.dynamics import Dynamics
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import DYNAMICS
-from swarmkit.dynamics.base import Dynamics, rotation_matrices, yaw_quaternion
+from swarmkit.dynamics.base import rotation_matrices, yaw_quaternion
 
 # State layout: the common 13 entries, then the model's own. Rotors 1..4 are front-left,
 # front-right, rear-right, rear-left (x forward, y left), as eq. 3.12 implies.

@@ -22,7 +22,7 @@ import numpy as np
 from swarmkit.core.episode import RUNNING
 from swarmkit.core.errors import require
 from swarmkit.core.registry import RESETS
-from swarmkit.resets.base import ResetStrategy
+from swarmkit.core.reset import ResetStrategy
 
 
 @RESETS.register("checkpoint")
@@ -50,10 +50,20 @@ class Checkpoint(ResetStrategy):
 
     def __init__(self, params: Params, env) -> None:
         super().__init__(params, env)
-        A, K, C = env.n_agents, env.n_waypoints, params.capacity
+        A, K, C = env.n_agents, env.max_waypoints, params.capacity
         G = 1 if params.shared else env.n_worlds  # buffer groups
         self.state = np.zeros((G, K, C, A, env.state.shape[-1]))
         self.wp_index = np.zeros((G, K, C, A), dtype=np.int32)
+        # Where worlds differ (their own layouts, random tracks) a checkpoint also keeps
+        # its world's layout seed and track, and is restored into them.
+        self.keeps_scene = env.scene.per_world or env.scene.random
+        self.layout_seed = np.zeros((G, K, C) if self.keeps_scene else (0,), dtype=np.int64)
+        self.track: dict[str, np.ndarray] = {}
+        if self.keeps_scene:
+            probe = env.scene.track_arrays(np.zeros(1, dtype=np.int64))
+            self.track = {
+                key: np.zeros((G, K, C, *v.shape[1:]), dtype=v.dtype) for key, v in probe.items()
+            }
         self.count = np.zeros((G, K), dtype=np.int64)
         self.next_slot = np.zeros((G, K), dtype=np.int64)
 
@@ -93,6 +103,10 @@ class Checkpoint(ResetStrategy):
         slot = (self.next_slot[g, k] + rank) % C
         self.state[g, k, slot] = env.state[worlds]
         self.wp_index[g, k, slot] = env.wp_index[worlds]
+        if self.keeps_scene:
+            self.layout_seed[g, k, slot] = env.worlds.layout_seed[worlds]
+            for key, value in env.scene.track_arrays(worlds).items():
+                self.track[key][g, k, slot] = value
         gk = np.divmod(keys, self.count.shape[1])
         self.next_slot[gk] = (self.next_slot[gk] + n_saved) % C
         self.count[gk] = np.minimum(self.count[gk] + n_saved, C)
@@ -113,6 +127,9 @@ class Checkpoint(ResetStrategy):
         entry = (env.rng.random(len(chosen)) * self.count[g, k]).astype(np.int64)
         env.state[chosen] = self.state[g, k, entry]
         env.wp_index[chosen] = self.wp_index[g, k, entry]
+        if self.keeps_scene:
+            track = {key: v[g, k, entry] for key, v in self.track.items()}
+            env.scene.restore(chosen, self.layout_seed[g, k, entry], track)
 
 
 @nb.njit(cache=True)

@@ -15,7 +15,7 @@ import numpy as np
 
 from swarmkit.core.errors import require
 from swarmkit.core.registry import RESETS
-from swarmkit.resets.base import ResetStrategy
+from swarmkit.core.reset import ResetStrategy
 
 
 @RESETS.register("random_along_track")
@@ -27,15 +27,6 @@ class RandomAlongTrack(ResetStrategy):
         def __post_init__(self) -> None:
             require(0 <= self.p_random <= 1, "p_random", self.p_random, "must lie in [0, 1]")
 
-    def __init__(self, params: Params, env) -> None:
-        super().__init__(params, env)
-        track = env.track
-        self.points = np.vstack([track.start_centre[None], track.positions])
-        seg = np.diff(self.points, axis=0)
-        self.lengths = np.linalg.norm(seg, axis=1)
-        self.headings = np.arctan2(seg[:, 1], seg[:, 0])
-        self.offsets = track.starts[: env.n_agents] - track.start_centre
-
     def reset(self, worlds: np.ndarray) -> None:
         env = self.env
         env.start_swarms(worlds)
@@ -43,16 +34,28 @@ class RandomAlongTrack(ResetStrategy):
         n = len(chosen)
         if n == 0:
             return
+        # Each world's polyline, start centre then waypoints; the rows past its waypoint
+        # count repeat the last one, segments of length 0 that no draw lands on.
+        b = env.worlds
+        points = np.concatenate([b.start_centre[chosen][:, None], b.wp_position[chosen]], axis=1)
+        seg_vec = np.diff(points, axis=1)
+        lengths = np.linalg.norm(seg_vec, axis=2)
+        headings = np.arctan2(seg_vec[..., 1], seg_vec[..., 0])
+        cum = np.cumsum(lengths, axis=1)
+        total = cum[:, -1]
+        n_seg = b.n_waypoints[chosen]
         # Uniform in arc length over the whole polyline.
-        s = env.rng.random(n) * self.lengths.sum()
-        seg = np.minimum(
-            np.searchsorted(np.cumsum(self.lengths), s, side="right"), len(self.lengths) - 1
-        )
-        u = (s - np.concatenate([[0.0], np.cumsum(self.lengths)])[seg]) / self.lengths[seg]
-        centre = self.points[seg] + u[:, None] * (self.points[seg + 1] - self.points[seg])
-        turn = self.headings[seg] - self.headings[0]
+        s = env.rng.random(n) * total
+        seg = np.minimum((cum <= s[:, None]).sum(axis=1), n_seg - 1)
+        rows = np.arange(n)
+        before = np.concatenate([np.zeros((n, 1)), cum], axis=1)[rows, seg]
+        u = (s - before) / lengths[rows, seg]
+        a, z = points[rows, seg], points[rows, seg + 1]
+        centre = a + u[:, None] * (z - a)
+        turn = headings[rows, seg] - headings[:, 0]
+        offsets = b.starts[chosen] - b.start_centre[chosen][:, None]
         c, si = np.cos(turn)[:, None], np.sin(turn)[:, None]
-        ox, oy, oz = self.offsets[:, 0][None], self.offsets[:, 1][None], self.offsets[:, 2][None]
+        ox, oy, oz = offsets[..., 0], offsets[..., 1], offsets[..., 2]
         pos = np.stack(
             [
                 centre[:, 0:1] + c * ox - si * oy,
@@ -61,14 +64,13 @@ class RandomAlongTrack(ResetStrategy):
             ],
             axis=-1,
         )
-        flat = pos.reshape(-1, 3)
         r = env.collision_radius
-        ok = (env.world.sdf(flat) > 2.0 * r) & env.world.inside_bounds(flat, r)
-        ok = ok.reshape(n, env.n_agents).all(axis=1)
+        ok = (b.obstacle_distance(chosen, pos) > 2.0 * r) & b.inside_bounds(chosen, pos, r)
+        ok = ok.all(axis=1)
         chosen, pos, seg, turn = chosen[ok], pos[ok], seg[ok], turn[ok]
         if len(chosen) == 0:
             return
-        yaw = np.repeat(env.track.start_yaw + turn, env.n_agents)
+        yaw = np.repeat(b.start_yaw[chosen] + turn, env.n_agents)
         env.state[chosen] = env.dynamics.initial_state(pos.reshape(-1, 3), yaw).reshape(
             len(chosen), env.n_agents, -1
         )

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from swarmkit.core.registry import RESETS
-from swarmkit.resets.base import ResetStrategy
+from swarmkit.core.reset import ResetStrategy
 
 
 @RESETS.register("start")

@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+from swarmkit.core.reward import FusedTerm, RewardTerm, StepContext
 
 
 @nb.njit(cache=True, inline="always")
@@ -36,8 +36,8 @@ class AngularVelocity(RewardTerm):
     class Params:
         pass
 
-    def fused(self) -> tuple[int, tuple[float, ...]]:
-        return FusedKind.ANGULAR_VELOCITY, ()
+    def fused(self) -> FusedTerm:
+        return FusedTerm(angular_velocity_value, ("omega",))
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _angular_velocity_kernel(ctx.omega, out)

@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+from swarmkit.core.reward import FusedTerm, RewardTerm, StepContext
 
 
 @nb.njit(cache=True, inline="always")
@@ -21,6 +21,11 @@ def collide_value(collided, shared, w, a):
             if collided[w, i]:
                 return 1.0
     return 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _collide_fused(collided, params, w, a):
+    return collide_value(collided, params[0] != 0.0, w, a)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -42,8 +47,8 @@ class Collide(RewardTerm):
     class Params:
         shared: bool = False  # penalise the whole world's swarm for any collision, true/false
 
-    def fused(self) -> tuple[int, tuple[float, ...]]:
-        return FusedKind.COLLIDE, (float(bool(self.params.shared)),)
+    def fused(self) -> FusedTerm:
+        return FusedTerm(_collide_fused, ("collided", "params"), (float(bool(self.params.shared)),))
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _collide_kernel(ctx.collided, bool(self.params.shared), out)

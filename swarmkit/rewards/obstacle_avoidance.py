@@ -14,7 +14,7 @@ import numpy as np
 
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+from swarmkit.core.reward import FusedTerm, RewardTerm, StepContext
 
 
 @nb.njit(cache=True, inline="always")
@@ -51,6 +51,11 @@ def _esdf_kernel(esdf, distance, out):
             out[w, a] = esdf_value(esdf, distance, w, a)
 
 
+@nb.njit(cache=True, inline="always")
+def _esdf_fused(esdf, params, w, a):
+    return esdf_value(esdf, params[0], w, a)
+
+
 @nb.njit(cache=True, parallel=True)
 def _lidar_kernel(sector_points, velocity, out):
     for w in nb.prange(out.shape[0]):
@@ -83,10 +88,10 @@ class ObstacleAvoidance(RewardTerm):
                 "or variant=esdf with a full-state sensor",
             )
 
-    def fused(self) -> tuple[int, tuple[float, ...]]:
+    def fused(self) -> FusedTerm:
         if self.params.variant == "esdf":
-            return FusedKind.OBSTACLE_ESDF, (float(self.params.distance),)
-        return FusedKind.OBSTACLE_LIDAR, ()
+            return FusedTerm(_esdf_fused, ("esdf", "params"), (float(self.params.distance),))
+        return FusedTerm(lidar_value, ("extra", "velocity"), extra=self.sector_points)
 
     def sector_points(self, ctx: StepContext) -> np.ndarray:
         """The LiDAR's closest point per sector (W, A, m, 3), float32, of this step's sensor."""

@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+from swarmkit.core.reward import FusedTerm, RewardTerm, StepContext
 
 
 @nb.njit(cache=True, inline="always")
@@ -39,8 +39,10 @@ class PassGoal(RewardTerm):
     class Params:
         pass
 
-    def fused(self) -> tuple[int, tuple[float, ...]]:
-        return FusedKind.PASS_GOAL, ()
+    def fused(self) -> FusedTerm:
+        return FusedTerm(
+            pass_goal_value, ("passed", "active", "pass_point", "target", "target_radius")
+        )
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _pass_goal_kernel(

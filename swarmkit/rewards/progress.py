@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+from swarmkit.core.reward import FusedTerm, RewardTerm, StepContext
 
 
 @nb.njit(cache=True, inline="always")
@@ -44,8 +44,8 @@ class Progress(RewardTerm):
     class Params:
         pass
 
-    def fused(self) -> tuple[int, tuple[float, ...]]:
-        return FusedKind.PROGRESS, ()
+    def fused(self) -> FusedTerm:
+        return FusedTerm(progress_value, ("prev_position", "position", "target", "active"))
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         _progress_kernel(ctx.prev_position, ctx.position, ctx.target, ctx.active, out)

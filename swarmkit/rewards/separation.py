@@ -14,7 +14,7 @@ import numpy as np
 
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+from swarmkit.core.reward import FusedTerm, RewardTerm, StepContext
 
 
 @nb.njit(cache=True, inline="always")
@@ -34,6 +34,11 @@ def separation_value(position, distance, clearance, vertical_scale, w, j):
             # eq. 4.11 without r_psi_s: 1 at the clearance c, 0 at d_s.
             total += (distance - d) * inv_span
     return total
+
+
+@nb.njit(cache=True, inline="always")
+def _separation_fused(position, params, w, j):
+    return separation_value(position, params[0], params[1], params[2], w, j)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -81,9 +86,13 @@ class Separation(RewardTerm):
                 "(eq. 4.11 needs d_s > c)",
             )
 
-    def fused(self) -> tuple[int, tuple[float, ...]]:
+    def fused(self) -> FusedTerm:
         p = self.params
-        return FusedKind.SEPARATION, (p.distance, self.clearance, p.vertical_scale)
+        return FusedTerm(
+            _separation_fused,
+            ("position", "params"),
+            (p.distance, self.clearance, p.vertical_scale),
+        )
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         p = self.params

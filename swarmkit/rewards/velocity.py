@@ -13,7 +13,7 @@ import numpy as np
 
 from swarmkit.core.errors import require
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import FusedKind, RewardTerm, StepContext
+from swarmkit.core.reward import FusedTerm, RewardTerm, StepContext
 
 
 @nb.njit(cache=True, inline="always")
@@ -34,6 +34,11 @@ def velocity_value(velocity, v_min, v_max, low_base, high_base, cap, w, a):
     # The exponential grows without bound (10^3.5 at 5 m/s): past the cap, ending the
     # episode by crashing would pay better than slowing down.
     return cap if value > cap else value
+
+
+@nb.njit(cache=True, inline="always")
+def _velocity_fused(velocity, params, w, a):
+    return velocity_value(velocity, params[0], params[1], params[2], params[3], params[4], w, a)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -63,10 +68,14 @@ class Velocity(RewardTerm):
             require(self.high_base > 1.0, "high_base", self.high_base, "a number > 1")
             require(self.cap is None or self.cap > 0, "cap", self.cap, "a positive number or null")
 
-    def fused(self) -> tuple[int, tuple[float, ...]]:
+    def fused(self) -> FusedTerm:
         p = self.params
         cap = np.inf if p.cap is None else float(p.cap)
-        return FusedKind.VELOCITY, (p.v_min, p.v_max, p.low_base, p.high_base, cap)
+        return FusedTerm(
+            _velocity_fused,
+            ("velocity", "params"),
+            (p.v_min, p.v_max, p.low_base, p.high_base, cap),
+        )
 
     def compute(self, ctx: StepContext, out: np.ndarray) -> None:
         p = self.params

@@ -14,15 +14,15 @@ import numpy as np
 
 from swarmkit.core.errors import ConfigError, require
 from swarmkit.core.registry import SENSORS
+from swarmkit.core.sensor import Component, Sensor
+from swarmkit.core.world import World
 from swarmkit.sensors.base import (
-    Component,
-    Sensor,
+    neighbour_count,
     write_neighbours,
     write_rotation,
     write_waypoint,
     yaw_of,
 )
-from swarmkit.worlds.base import World
 
 
 @SENSORS.register("full_state")
@@ -35,14 +35,21 @@ class FullState(Sensor):
     missing slots hold a far-away point straight ahead: ``pad_distance * (cos yaw, sin yaw)``.
     """
 
+    per_world = True
+
     @dataclass
     class Params:
         n_columns: int = 5  # count, m nearest columns observed (section 4.2.3)
         neighbour_order: Literal["nearest", "index"] = "nearest"  # -, order of the others
+        # count, others observed (the nearest ones); null: all others. A fixed count keeps
+        # the observation's size when the swarm grows; missing ones are a far point ahead.
+        n_neighbours: int | None = None
         pad_distance: float = 50.0  # m, range of the stand-in for a missing column
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
 
         def __post_init__(self) -> None:
+            k = self.n_neighbours
+            require(k is None or k >= 0, "n_neighbours", k, "a count >= 0, or null for all")
             require(self.n_columns >= 0, "n_columns", self.n_columns, "must be >= 0")
             require(
                 self.neighbour_order in ("nearest", "index"),
@@ -60,16 +67,17 @@ class FullState(Sensor):
 
     def __init__(self, params: Params, *, world: World, n_agents: int, **context: Any) -> None:
         super().__init__(params, world=world, n_agents=n_agents, **context)
+        self.k_neighbours = neighbour_count(params.n_neighbours, self.n_agents)
         m = params.n_columns
         self.components = (
             Component("position", 3, "world", "m"),
             Component("velocity", 3, "world", "m/s"),
             Component("rotation", 9, "body->world", "-"),  # R(q), row-major
             Component("waypoint", 3, "world", "m"),  # p_wp - p, zeros when uninformed
-            Component("neighbours", 3 * (self.n_agents - 1), "world", "m"),  # p_j - p
+            Component("neighbours", 3 * self.k_neighbours, "world", "m"),  # p_j - p
             Component("columns", 2 * m, "world", "m"),  # column centre xy - p xy
         )
-        self.obs_dim = 18 + 3 * (self.n_agents - 1) + 2 * m
+        self.obs_dim = 18 + 3 * self.k_neighbours + 2 * m
 
     def check_world(self, world: World) -> None:
         if not world.has_primitives:
@@ -79,6 +87,9 @@ class FullState(Sensor):
                 f"rays through the world's ESDF"
             )
         self._columns = np.ascontiguousarray(world.columns, dtype=np.float64)
+        self._counts = np.array([len(self._columns)], dtype=np.int64)
+        lo, hi = world.bounds_lo[:2], world.bounds_hi[:2]
+        self._no_grid = ColumnGrid.build(self._columns[:0], lo, hi, 0)
         self._grid = ColumnGrid.build(
             self._columns, world.bounds_lo[:2], world.bounds_hi[:2], self.params.n_columns
         )
@@ -95,11 +106,19 @@ class FullState(Sensor):
         p = self.params
         noise = self.neighbour_noise(rng, n_worlds, p.neighbour_noise_std)
         g = self._grid
+        batch = self.worlds
+        if batch is not None and batch.per_world:
+            # Every world its own columns: no cell grid, each agent ranks all of them.
+            columns, counts, g = batch.columns, batch.n_columns, self._no_grid
+        else:
+            columns, counts = self._columns[None], self._counts
         _full_state_kernel(
             state,
             waypoint,
             informed,
-            self._columns,
+            columns,
+            counts,
+            self.layout_rows(n_worlds),
             g.lo,
             g.cell,
             g.shape,
@@ -107,6 +126,7 @@ class FullState(Sensor):
             g.indices,
             p.n_columns,
             p.neighbour_order == "nearest",
+            self.k_neighbours,
             p.pad_distance,
             noise,
             out,
@@ -173,7 +193,9 @@ def _full_state_kernel(
     state,
     waypoint,
     informed,
-    columns,
+    columns,  # (L, C, 5) each layout's columns
+    counts,  # (L,) columns in use per layout
+    layout,  # (W,) the layout of each observed world
     grid_lo,
     cell,
     grid_shape,
@@ -181,13 +203,14 @@ def _full_state_kernel(
     indices,
     m,
     nearest,
+    k_nb,
     pad,
     noise,
     out,
 ):
     n_worlds, n_agents = state.shape[0], state.shape[1]
     o_nb = 18
-    o_col = 18 + 3 * (n_agents - 1)
+    o_col = 18 + 3 * k_nb
     # Worlds go in blocks so the scratch arrays are allocated once per block.
     n_blocks = (n_worlds + WORLDS_PER_BLOCK - 1) // WORLDS_PER_BLOCK
     for b in nb.prange(n_blocks):
@@ -197,6 +220,8 @@ def _full_state_kernel(
         best_d = np.empty(m)
         best_c = np.empty(m, dtype=np.int64)
         for w in range(b * WORLDS_PER_BLOCK, min(n_worlds, (b + 1) * WORLDS_PER_BLOCK)):
+            cols = columns[layout[w]]
+            n_cols = counts[layout[w]]
             for a in range(n_agents):
                 o = out[w, a]
                 px, py = state[w, a, 0], state[w, a, 1]
@@ -205,14 +230,23 @@ def _full_state_kernel(
                 qw, qx, qy, qz = state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9]
                 write_rotation(qw, qx, qy, qz, o, 6)
                 write_waypoint(state, waypoint, informed, w, a, o, 15)
-                write_neighbours(state, w, a, noise, nearest, rel, dist, order, o, o_nb)
-                filled = _nearest_columns(
-                    columns, grid_lo, cell, grid_shape, offsets, indices, px, py, best_d, best_c
+                # The far point ahead only when there are slots to pad: the heading's
+                # trigonometry would cost more than the rest of the neighbour block.
+                pad_x = pad_y = 0.0
+                if k_nb > n_agents - 1:
+                    yaw = yaw_of(qw, qx, qy, qz)
+                    pad_x, pad_y = pad * np.cos(yaw), pad * np.sin(yaw)
+                write_neighbours(
+                    state, w, a, noise, nearest, rel, dist, order, o, o_nb, k_nb, pad_x, pad_y
                 )
+                filled = _nearest_columns(
+                    cols, n_cols, grid_lo, cell, grid_shape, offsets, indices, px, py, best_d,
+                    best_c,
+                )  # fmt: skip
                 for k in range(filled):
                     c = best_c[k]
-                    o[o_col + 2 * k] = columns[c, 0] - px
-                    o[o_col + 2 * k + 1] = columns[c, 1] - py
+                    o[o_col + 2 * k] = cols[c, 0] - px
+                    o[o_col + 2 * k + 1] = cols[c, 1] - py
                 if filled < m:
                     yaw = yaw_of(qw, qx, qy, qz)
                     for k in range(filled, m):
@@ -221,13 +255,15 @@ def _full_state_kernel(
 
 
 @nb.njit(cache=True, inline="always")
-def _nearest_columns(columns, grid_lo, cell, grid_shape, offsets, indices, px, py, best_d, best_c):
+def _nearest_columns(
+    columns, n_columns, grid_lo, cell, grid_shape, offsets, indices, px, py, best_d, best_c
+):
     """The m = len(best_d) nearest columns to (px, py) by surface distance, nearest first.
 
     Writes their indices and distances into ``best_c`` and ``best_d``, kept sorted by
     insertion (ties by column index), and returns how many were found (m, or fewer
     when the world has fewer columns). Only the candidates of the point's grid cell are
-    ranked; outside the grid, every column.
+    ranked; outside the grid (or without one), the first ``n_columns``.
     """
     m = best_d.shape[0]
     if m == 0:
@@ -240,7 +276,7 @@ def _nearest_columns(columns, grid_lo, cell, grid_shape, offsets, indices, px, p
         g = int(fx) * ny + int(fy)
         first, last = offsets[g], offsets[g + 1]
     else:
-        first, last = 0, columns.shape[0]
+        first, last = 0, n_columns
     filled = 0
     for i in range(first, last):
         c = indices[i] if in_grid else i

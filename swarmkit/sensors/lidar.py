@@ -19,16 +19,15 @@ import numpy as np
 
 from swarmkit.core.errors import ConfigError, require
 from swarmkit.core.registry import SENSORS
+from swarmkit.core.sensor import NO_NOISE3, Component, Sensor
+from swarmkit.core.world import Esdf, World, WorldBatch
 from swarmkit.sensors.base import (
-    NO_NOISE3,
-    Component,
-    Sensor,
+    neighbour_count,
     write_neighbours,
     write_rotation,
     write_waypoint,
     yaw_of,
 )
-from swarmkit.worlds.base import World
 
 
 @SENSORS.register("lidar")
@@ -61,7 +60,15 @@ class Lidar(Sensor):
     Of the ESDF trace: trilinear interpolation overestimates the distance to a convex
     obstacle between grid nodes (by up to ~1 cm for 0.2 m columns on a 0.1 m grid), which
     lengthens the ranges; ``surface_offset`` takes a slightly positive ESDF level as the
-    surface to centre that error on zero. With ``full_scan`` false (the default) a traced
+    surface to centre that error on zero. Once a ray's field drops below ``hit_epsilon``
+    its hit is settled: by a secant step where the field falls steeply along the ray, by
+    a bracketed root-find where it crossed the surface level, and a grazing ray (whose
+    field dips but need not cross) steps on until it does either or clears the surface.
+    Where two obstacles' distances meet (a gap between them), interpolation
+    underestimates the distance instead; there the trace reads the field through a
+    kink-preserving interpolation of the 4 x 4 nodes around it. In a gap narrower than
+    one grid cell the grid cannot tell the gap from a surface, and a hit may lie up to
+    ~2.5 cm from the true one (docs/reliability.md). With ``full_scan`` false (the default) a traced
     ray stops as soon as it cannot beat its sector's closest return: the observation,
     ``sector_ranges`` and ``sector_points`` are those of a full scan, but ``scan`` then
     holds lower bounds for such rays. Recorded flights turn ``full_scan`` on to draw
@@ -74,17 +81,22 @@ class Lidar(Sensor):
         n_rays: int = 60  # count, rays per revolution (section 4.2.3)
         n_sectors: int = 6  # count, m partitions of the scan, each reduced to its minimum
         max_range: float = 10.0  # m, range reported by a ray that hits nothing
-        hit_epsilon: float = 0.005  # m, clearance at which a ray counts as hitting
+        hit_epsilon: float = 0.005  # m, field value below which a ray's hit is settled (notes)
         surface_offset: float = 0.003  # m, ESDF level taken as the surface (class notes)
         max_steps: int = 96  # count, sphere-tracing steps per ray before giving up
         full_scan: bool = False  # -, trace every ray; false: only as far as the sectors need
         tracer: Literal["auto", "esdf", "columns"] = "auto"  # -, how rays find their hits
         neighbour_order: Literal["nearest", "index"] = "nearest"  # -, order of the others
+        # count, others observed (the nearest ones); null: all others. A fixed count keeps
+        # the observation's size when the swarm grows; missing ones are a far point ahead.
+        n_neighbours: int | None = None
         sector_obs: Literal["range", "point"] = "range"  # -, what each sector adds (class notes)
         range_noise_std: float = 0.0  # m, std of Gaussian noise on each return
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
 
         def __post_init__(self) -> None:
+            k = self.n_neighbours
+            require(k is None or k >= 0, "n_neighbours", k, "a count >= 0, or null for all")
             require(self.n_rays >= 1, "n_rays", self.n_rays, "must be >= 1")
             require(self.n_sectors >= 1, "n_sectors", self.n_sectors, "must be >= 1")
             require(
@@ -140,12 +152,13 @@ class Lidar(Sensor):
 
     def __init__(self, params: Params, *, world: World, n_agents: int, **context: Any) -> None:
         super().__init__(params, world=world, n_agents=n_agents, **context)
+        self.k_neighbours = neighbour_count(params.n_neighbours, self.n_agents)
         m = params.n_sectors
         self.components = (
             Component("velocity", 3, "world", "m/s"),
             Component("rotation", 9, "body->world", "-"),  # R(q), row-major
             Component("waypoint", 3, "world", "m"),  # p_wp - p, zeros when uninformed
-            Component("neighbours", 3 * (self.n_agents - 1), "world", "m"),  # p_j - p
+            Component("neighbours", 3 * self.k_neighbours, "world", "m"),  # p_j - p
             # The closest return per sector, sectors in body-fixed order: its range, or its
             # point (x, y of each sector in turn).
             Component("sectors", m, "-", "m")
@@ -185,6 +198,21 @@ class Lidar(Sensor):
             for whole, rows in zip(full, part):
                 whole[worlds] = rows
 
+    per_world = True
+
+    def bind(self, batch: WorldBatch) -> None:
+        if batch.per_world and batch.exact and self._columns is None:
+            raise ConfigError(
+                f"sensor.tracer={self.params.tracer}: per-world layouts have no ESDF grid to "
+                f"trace; with world.layouts=per_world use sensor.tracer=auto or columns"
+            )
+        super().bind(batch)
+        # One grid per map of a bank, made once: the tracer keeps what it derives from a
+        # grid per grid object.
+        self._maps = [
+            _GridWorld(Esdf(batch.grid_origin, batch.grid_spacing, g)) for g in batch.grids
+        ]
+
     def check_world(self, world: World) -> None:
         if world.esdf.values.ndim != 3 or min(world.esdf.shape) < 2:
             raise ConfigError(
@@ -213,20 +241,14 @@ class Lidar(Sensor):
             )
         nb_noise = self.neighbour_noise(rng, n_worlds, p.neighbour_noise_std)
         full = p.full_scan or p.range_noise_std > 0.0  # noise applies to every true range
-        _scan_rays(
-            self.world,
-            self._columns,
-            state,
-            self._cos,
-            self._sin,
-            p.n_sectors,
-            p.max_range,
-            p.surface_offset,
-            p.hit_epsilon,
-            p.max_steps,
-            full,
-            self.scan,
-        )
+        columns = self._columns
+        batch = self.worlds
+        if batch is not None and batch.per_world and columns is not None:
+            columns = batch.columns
+        if batch is not None and batch.per_world and columns is None:
+            self._scan_bank(state, full)
+        else:
+            self._scan(self.world, columns, self.layout_rows(n_worlds), state, full, self.scan)
         _lidar_kernel(
             state,
             waypoint,
@@ -236,6 +258,7 @@ class Lidar(Sensor):
             p.n_sectors,
             p.max_range,
             p.neighbour_order == "nearest",
+            self.k_neighbours,
             p.sector_obs == "point",
             range_noise,
             nb_noise,
@@ -244,6 +267,23 @@ class Lidar(Sensor):
             self.sector_ranges,
             self.sector_points,
         )
+
+    def _scan(self, world, columns, layout, state, full, scan) -> None:
+        p = self.params
+        _scan_rays(
+            world, columns, layout, state, self._cos, self._sin, p.n_sectors, p.max_range,
+            p.surface_offset, p.hit_epsilon, p.max_steps, full, scan,
+        )  # fmt: skip
+
+    def _scan_bank(self, state: np.ndarray, full: bool) -> None:
+        """Ranges in a bank of maps: the worlds of each map traced through its own grid."""
+        layout = self.layout_rows(state.shape[0])
+        for m in np.unique(layout):
+            rows = np.flatnonzero(layout == m)
+            part = np.empty((len(rows), *self.scan.shape[1:]), dtype=self.scan.dtype)
+            view = self._maps[m]
+            self._scan(view, None, layout[rows], np.ascontiguousarray(state[rows]), full, part)
+            self.scan[rows] = part
 
     def ranges(self, world: World, positions: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """Noise-free ranges (n, n_rays), m, from ``positions`` (n, 3) at ``yaw`` (n,), rad."""
@@ -304,25 +344,27 @@ def _cast(world, positions, yaw, n_rays, max_range, level, eps, max_steps, trace
     state[:, 0, 9] = np.sin(yaw / 2)
     out = np.empty((pos.shape[0], 1, n_rays))
     columns = _ray_columns(world, tracer)
+    layout = np.zeros(pos.shape[0], dtype=np.int64)
     _scan_rays(
-        world, columns, state, cos_k, sin_k, 1, float(max_range), float(level), float(eps),
-        int(max_steps), True, out,
+        world, columns, layout, state, cos_k, sin_k, 1, float(max_range), float(level),
+        float(eps), int(max_steps), True, out,
     )  # fmt: skip
     return out[:, 0]
 
 
 def _scan_rays(
-    world, columns, state, cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan
+    world, columns, layout, state, cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan
 ) -> None:
     """Every agent's ranges into ``scan`` (W, A, n_rays): exact hits with ``columns``
-    when given, else sphere tracing through the ESDF. ``m`` sectors and ``full`` as in
-    :class:`Lidar`."""
+    (L, C, 5), world ``w`` seeing layout ``layout[w]``, when given, else sphere tracing
+    through the ESDF. ``m`` sectors and ``full`` as in :class:`Lidar`."""
     if columns is not None:
-        _column_scan_kernel(columns, state, cos_k, sin_k, max_range, scan)
+        _column_scan_kernel(columns, layout, state, cos_k, sin_k, max_range, scan)
         return
     esdf = world.esdf
+    grid, kinks = _ray_fields(esdf.values)
     _trace_kernel(
-        _ray_grid(esdf.values), esdf.shape[2], esdf.origin, float(esdf.spacing), state,
+        grid, kinks, esdf.shape[2], esdf.origin, float(esdf.spacing), state,
         cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan,
     )  # fmt: skip
 
@@ -332,7 +374,7 @@ def _ray_columns(world: World, tracer: str) -> np.ndarray | None:
 
     ``auto`` takes the columns of a world made of them: its ESDF is theirs, and a ray's
     exact intersection with a cylinder is both cheaper and exact, where the trace through
-    the grid is within about 1.3 cm of it.
+    the grid is within 1 cm of it outside gaps narrower than a grid cell.
     """
     if tracer == "esdf" or (tracer == "auto" and not world.has_primitives):
         return None
@@ -341,30 +383,68 @@ def _ray_columns(world: World, tracer: str) -> np.ndarray | None:
             f"sensor.tracer=columns: world {world.name!r} has no columns to intersect; "
             f"use sensor.tracer=esdf or auto"
         )
-    return np.ascontiguousarray(world.columns, dtype=np.float64)
+    return np.ascontiguousarray(world.columns, dtype=np.float64)[None]
 
 
-_GRIDS: dict[int, tuple[weakref.ref, np.ndarray]] = {}
+class _GridWorld:
+    """What the ESDF tracer reads of a world: its grid (one map of a bank)."""
+
+    def __init__(self, esdf: Esdf) -> None:
+        self.esdf = esdf
+
+
+_GRIDS: dict[int, tuple[weakref.ref, np.ndarray, np.ndarray]] = {}
 
 
 def _ray_grid(values: np.ndarray) -> np.ndarray:
     """The grid the rays read: one layer when the field does not depend on z, else all.
 
     Extruded worlds (vertical columns through floor and ceiling) have identical layers;
-    their single layer halves the reads per lookup and fits in cache. The result is kept
-    per ESDF array, which is therefore treated as immutable.
+    their single layer halves the reads per lookup and fits in cache.
     """
+    return _ray_fields(values)[0]
+
+
+def _ray_fields(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``_ray_grid`` and its kink cells, kept per ESDF array (treated as immutable)."""
     key = id(values)
     hit = _GRIDS.get(key)
     if hit is not None and hit[0]() is values:
-        return hit[1]
+        return hit[1], hit[2]
     layer = values[:, :, :1]
     flat = bool(np.all(np.abs(values - layer) <= 1e-6))
     grid = np.ascontiguousarray(layer if flat else values)
-    for k in [k for k, (ref, _) in _GRIDS.items() if ref() is None]:
+    kinks = _kink_cells(grid)
+    for k in [k for k, (ref, _, _) in _GRIDS.items() if ref() is None]:
         del _GRIDS[k]
-    _GRIDS[key] = (weakref.ref(values), grid)
-    return grid
+    _GRIDS[key] = (weakref.ref(values), grid, kinks)
+    return grid, kinks
+
+
+def _kink_cells(grid: np.ndarray) -> np.ndarray:
+    """The cells (nx - 1, ny - 1) bool where ``_slice_sharp`` may exceed the bilinear field.
+
+    ``_kink1`` exceeds its line only where the second differences at both of its inner
+    nodes are negative (concave). So a cell needs one of: such a pair along x in one of
+    the four rows of its 4 x 4 nodes, or along y in one of the four columns (the first
+    pass), or, for the second pass across the rows' (columns') values, a concave node
+    on each of the cell's two rows (columns). At some height, for grids of several.
+    Elsewhere a hit is refined on the cheaper bilinear field, which is the same there.
+    """
+    # Edge padding repeats the border nodes, as the interpolation's clamped indices do.
+    g = np.pad(grid, ((1, 1), (1, 1), (0, 0)), mode="edge").astype(np.float64)
+    tol = 1e-5  # m, above the float32 rounding of the grid's values
+    cx = (g[:-2, 1:-1] - 2.0 * g[1:-1, 1:-1] + g[2:, 1:-1] < -tol).any(axis=2)
+    cy = (g[1:-1, :-2] - 2.0 * g[1:-1, 1:-1] + g[1:-1, 2:] < -tol).any(axis=2)
+    nx, ny = cx.shape
+    rows = np.pad(cx[:-1] & cx[1:], ((0, 0), (1, 1)), mode="edge")  # (nx - 1, ny + 2)
+    cols = np.pad(cy[:, :-1] & cy[:, 1:], ((1, 1), (0, 0)), mode="edge")  # (nx + 2, ny - 1)
+    window = np.lib.stride_tricks.sliding_window_view
+    kinks = window(rows, 4, axis=1)[:, : ny - 1].any(axis=-1)
+    kinks |= window(cols, 4, axis=0)[: nx - 1].any(axis=-1)
+    kinks |= (cy[:-1, :-1] | cy[1:, :-1]) & (cy[:-1, 1:] | cy[1:, 1:])
+    kinks |= (cx[:-1, :-1] | cx[:-1, 1:]) & (cx[1:, :-1] | cx[1:, 1:])
+    return np.ascontiguousarray(kinks)
 
 
 def _ray_table(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
@@ -377,6 +457,20 @@ def _ray_table(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
 # Reassociation and FMA contraction speed up the lookups; NaN and inf keep IEEE semantics
 # so a diverged state cannot hang a ray.
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# Settling a ray near a surface (``_settle``). Where the field falls at least _STEEP per
+# metre along the ray, its crossing of the surface level lies within hit_epsilon /
+# _STEEP of the sample and one secant step finds it, as it always has. Where it falls
+# slower the ray is grazing: it steps on by at least hit_epsilon until the field either
+# crosses the level, and the crossing is bracketed and refined, or rises again and the
+# ray flies on. A bracket is refined until the field is within _ROOT_TOL of the level,
+# it is _ROOT_WIDTH wide (one secant step then errs by well under 0.1 mm), or after
+# _ROOT_ITERS lookups.
+_STEEP = 0.2  # -, fall of the field per metre along the ray
+_ROOT_TOL = 1e-4  # m
+_ROOT_WIDTH = 0.01  # m
+_ROOT_ITERS = 8  # count
+_GRAZE_STEP = 0.05  # m, longest step of a grazing ray (it skips at most a 1.6 mm deep
+#                     cut through a 0.2 m column, far inside the range's tolerance)
 
 
 @nb.njit(cache=True, inline="always", fastmath=_FAST)
@@ -421,9 +515,173 @@ def _slice_value(values, k, fz, oz2, spacing, gx, gy):
     return v
 
 
+@nb.njit(cache=True, fastmath=_FAST)
+def _kink1(fm, f0, f1, f2, u):
+    """Interpolation at ``u`` in [0, 1] between f0 and f1 that keeps a concave kink.
+
+    Linear interpolation cuts the kink where two obstacles' distances meet (the field is
+    their minimum) and so underestimates there; each side's straight continuation from
+    its outer neighbour (fm or f2) meets the other in the kink itself. Where the field
+    is convex (near one obstacle) those continuations lie below the line and the line
+    stays: the result is never below linear interpolation.
+    """
+    line = f0 + (f1 - f0) * u
+    kink = min(f0 + (f0 - fm) * u, f1 + (f1 - f2) * (1.0 - u))
+    return max(line, kink)
+
+
+@nb.njit(cache=True, fastmath=_FAST)
+def _node(values, i, j, k, fz):
+    """The grid's value at node (i, j) on the height of ``_slice_value``'s ``k``, ``fz``, m."""
+    if values.shape[2] == 1:
+        return values[i, j, 0]
+    return values[i, j, k] * (1.0 - fz) + values[i, j, k + 1] * fz
+
+
+@nb.njit(cache=True, fastmath=_FAST)
+def _slice_sharp(values, k, fz, oz2, spacing, gx, gy):
+    """The ESDF at (gx, gy) on the height of ``_slice_value`` from the 4 x 4 nodes around
+    it, m: ``_kink1`` along x, then across those rows along y, and the other way round;
+    the larger of both. Never below the bilinear ``_slice_value``, and closer to the true
+    distance in gaps between obstacles narrower than a few cells (bilinear: up to 4.3 cm
+    low in a 0.1 m grid of 0.2 m columns, this: up to 1.7 cm)."""
+    nx, ny = values.shape[0], values.shape[1]
+    cx = min(max(gx, 0.0), nx - 1.0)
+    cy = min(max(gy, 0.0), ny - 1.0)
+    i = min(int(cx), nx - 2)
+    j = min(int(cy), ny - 2)
+    fx = cx - i
+    fy = cy - j
+    im, i1, i2 = max(i - 1, 0), i + 1, min(i + 2, nx - 1)
+    jm, j1, j2 = max(j - 1, 0), j + 1, min(j + 2, ny - 1)
+    # Each node is read twice (for rows and for columns): this runs once per
+    # candidate hit, not per step, and scalars stay in registers where an array would not.
+    rm = _kink1(
+        _node(values, im, jm, k, fz), _node(values, i, jm, k, fz),
+        _node(values, i1, jm, k, fz), _node(values, i2, jm, k, fz), fx,
+    )  # fmt: skip
+    r0 = _kink1(
+        _node(values, im, j, k, fz), _node(values, i, j, k, fz),
+        _node(values, i1, j, k, fz), _node(values, i2, j, k, fz), fx,
+    )  # fmt: skip
+    r1 = _kink1(
+        _node(values, im, j1, k, fz), _node(values, i, j1, k, fz),
+        _node(values, i1, j1, k, fz), _node(values, i2, j1, k, fz), fx,
+    )  # fmt: skip
+    r2 = _kink1(
+        _node(values, im, j2, k, fz), _node(values, i, j2, k, fz),
+        _node(values, i1, j2, k, fz), _node(values, i2, j2, k, fz), fx,
+    )  # fmt: skip
+    cm = _kink1(
+        _node(values, im, jm, k, fz), _node(values, im, j, k, fz),
+        _node(values, im, j1, k, fz), _node(values, im, j2, k, fz), fy,
+    )  # fmt: skip
+    c0 = _kink1(
+        _node(values, i, jm, k, fz), _node(values, i, j, k, fz),
+        _node(values, i, j1, k, fz), _node(values, i, j2, k, fz), fy,
+    )  # fmt: skip
+    c1 = _kink1(
+        _node(values, i1, jm, k, fz), _node(values, i1, j, k, fz),
+        _node(values, i1, j1, k, fz), _node(values, i1, j2, k, fz), fy,
+    )  # fmt: skip
+    c2 = _kink1(
+        _node(values, i2, jm, k, fz), _node(values, i2, j, k, fz),
+        _node(values, i2, j1, k, fz), _node(values, i2, j2, k, fz), fy,
+    )  # fmt: skip
+    xy = _kink1(rm, r0, r1, r2, fy)
+    yx = _kink1(cm, c0, c1, c2, fx)
+    ox = gx - cx
+    oy = gy - cy
+    return max(xy, yx) + np.sqrt(ox * ox + oy * oy + oz2) * spacing
+
+
+@nb.njit(cache=True, fastmath=_FAST)
+def _field(values, k, fz, oz2, spacing, gx, gy, sharp):
+    """``_slice_sharp`` where ``sharp``, else ``_slice_value``, m."""
+    if sharp:
+        return _slice_sharp(values, k, fz, oz2, spacing, gx, gy)
+    return _slice_value(values, k, fz, oz2, spacing, gx, gy)
+
+
+@nb.njit(cache=True, fastmath=_FAST)
+def _slice_root(values, k, fz, oz2, spacing, level, gx0, gy0, dx, dy, ta, da, tb, db, sharp):
+    """Where a ray crosses the surface level between ``ta`` and ``tb``, m along the ray.
+
+    ``da`` > 0 and ``db`` <= 0 are the field (``_field``) minus ``level`` at either end;
+    ``dx``, ``dy`` the ray's direction in grid units per metre. Regula falsi with the
+    Illinois rule (an end kept twice has its value halved), so the bracket always holds
+    the crossing and shrinks even where the field curves, as it does along a grazing ray.
+    """
+    side = 0
+    for _ in range(_ROOT_ITERS):
+        if tb - ta <= _ROOT_WIDTH:
+            break
+        tm = ta + da * (tb - ta) / (da - db)
+        dm = _field(values, k, fz, oz2, spacing, gx0 + tm * dx, gy0 + tm * dy, sharp) - level
+        if abs(dm) < _ROOT_TOL:
+            return tm
+        if dm > 0.0:
+            ta, da = tm, dm
+            if side == 1:
+                db *= 0.5
+            side = 1
+        else:
+            tb, db = tm, dm
+            if side == -1:
+                da *= 0.5
+            side = -1
+    return ta + da * (tb - ta) / (da - db)
+
+
+@nb.njit(cache=True, inline="always")
+def _kink_cell(kinks, gx, gy):
+    """Whether the cell around grid point (gx, gy) may hold a kink (``_ray_fields``)."""
+    nx, ny = kinks.shape[0] + 1, kinks.shape[1] + 1
+    i = min(int(min(max(gx, 0.0), nx - 1.0)), nx - 2)
+    j = min(int(min(max(gy, 0.0), ny - 1.0)), ny - 2)
+    return kinks[i, j]
+
+
+@nb.njit(cache=True, fastmath=_FAST)
+def _settle(values, kinks, k, fz, oz2, spacing, level, eps, gx0, gy0, dx, dy, t0, d0, t, d):
+    """Settle a ray whose field ``d`` (minus ``level``) at ``t`` came below ``eps``,
+    its last sample before being ``d0`` at ``t0`` (grid and ray as in ``_slice_root``).
+
+    Returns (hit, d, step): the hit, m along the ray, or -1 while the ray grazes a
+    surface; then ``d`` is the field at ``t`` and ``step`` how far the ray goes on, m.
+
+    Where the field falls steeply (_STEEP) the secant through the last two samples meets
+    the level within ``eps`` / _STEEP. A grazing ray instead steps to where that secant
+    meets the level, at least ``eps`` and at most _GRAZE_STEP: near a convex obstacle
+    the field is convex along the ray and the secant never passes its crossing, so a ray
+    that meets the surface brackets it within a few steps, and one that passes it flies
+    on once the field rises. In cells that may hold a kink (``kinks``) the field is
+    ``_slice_sharp``, and only a bracketed crossing counts: a gap between two obstacles
+    that the bilinear field closes stays open, and one the sharp field narrows to
+    less than ``eps`` is flown through, not taken for a surface.
+    """
+    gx = gx0 + t * dx
+    gy = gy0 + t * dy
+    sharp = _kink_cell(kinks, gx, gy)
+    if sharp:
+        d = _slice_sharp(values, k, fz, oz2, spacing, gx, gy) - level
+    if d <= 0.0:
+        hit = _slice_root(values, k, fz, oz2, spacing, level, gx0, gy0, dx, dy, t0, d0, t, d, sharp)
+        return hit, d, 0.0
+    slope = (d0 - d) / (t - t0)
+    if not sharp and slope >= _STEEP:
+        return t + d / slope, d, 0.0
+    if d >= eps:
+        return -1.0, d, d
+    if slope <= 0.0:
+        return -1.0, d, eps
+    return -1.0, d, min(max(d / slope, eps), _GRAZE_STEP)
+
+
 @nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _scan_one(
     values,
+    kinks,
     nz,
     origin,
     spacing,
@@ -468,9 +726,9 @@ def _scan_one(
     gx0 = (px - origin[0]) * inv
     gy0 = (py - origin[1]) * inv
     d0 = _slice_value(values, k, fz, oz2, spacing, gx0, gy0) - level
-    if d0 < eps:  # at or inside an obstacle: every ray is blocked at once
+    if d0 <= 0.0:  # on or inside an obstacle: every ray is blocked at once
         for r in range(n):
-            row[r] = max(d0, 0.0)
+            row[r] = 0.0
         return
     c, s = np.cos(yaw), np.sin(yaw)
     for r in range(n):
@@ -499,19 +757,30 @@ def _scan_one(
                 _slice_value(values, k, fz, oz2, spacing, gx0 + t * dir_x[r], gy0 + t * dir_y[r])
                 - level
             )
+            step = d
             if d < eps:
-                # Secant through the last two samples to the zero crossing: it closes
-                # the epsilon gap and undoes a slight overshoot of the interpolated field.
-                slope = d_prev[r] - d
-                step = d * (t - t_prev[r]) / slope if slope > 1e-9 else d
-                hit = min(max(t + step, t_prev[r]), max_range)
-                row[r] = hit
-                if hit < best[sector[r]]:
-                    best[sector[r]] = hit
-                continue
+                # The common case inline, as in _trace_layer.
+                slope = (d_prev[r] - d) / (t - t_prev[r])
+                if (
+                    d > 0.0
+                    and slope >= _STEEP
+                    and not _kink_cell(kinks, gx0 + t * dir_x[r], gy0 + t * dir_y[r])
+                ):
+                    hit = t + d / slope
+                else:
+                    hit, d, step = _settle(
+                        values, kinks, k, fz, oz2, spacing, level, eps, gx0, gy0, dir_x[r],
+                        dir_y[r], t_prev[r], d_prev[r], t, d,
+                    )  # fmt: skip
+                if hit >= 0.0:
+                    hit = min(hit, max_range)
+                    row[r] = hit
+                    if hit < best[sector[r]]:
+                        best[sector[r]] = hit
+                    continue
             t_prev[r] = t
             d_prev[r] = d
-            t_cur[r] = t + d
+            t_cur[r] = t + step
             active[kept] = r
             kept += 1
         n_live = kept
@@ -559,9 +828,9 @@ def _layer_value(flat, nx, ny, oz2, spacing, gx, gy):
 
 @nb.njit(cache=True, inline="always", fastmath=_FAST)
 def _trace_layer(
+    values,
+    kinks,
     flat,
-    nx,
-    ny,
     nz,
     origin,
     spacing,
@@ -591,8 +860,11 @@ def _trace_layer(
 ):
     """Sphere-trace the rays of one agent into ``out[w, a]``, m, as ``_scan_one`` does:
     unless ``full``, a ray stops once it cannot beat its sector's closest return.
-    ``t`` ... ``ray`` are scratch of one entry per ray, ``best`` of one per sector."""
+    ``t`` ... ``ray`` are scratch of one entry per ray, ``best`` of one per sector.
+    ``values`` is the one-layer grid, ``flat`` the same nodes in one row, ``kinks`` its
+    kink cells (``_ray_fields``)."""
     n = cos_k.shape[0]
+    nx, ny = values.shape[0], values.shape[1]
     inv = 1.0 / spacing
     gz = (pz - origin[2]) * inv
     cz = min(max(gz, 0.0), nz - 1.0)
@@ -600,9 +872,9 @@ def _trace_layer(
     gx0 = (px - origin[0]) * inv
     gy0 = (py - origin[1]) * inv
     d0 = _layer_value(flat, nx, ny, oz2, spacing, gx0, gy0) - level
-    if d0 < eps:  # at or inside an obstacle: every ray is blocked at once
+    if d0 <= 0.0:  # on or inside an obstacle: every ray is blocked at once
         for r in range(n):
-            out[w, a, r] = max(d0, 0.0)
+            out[w, a, r] = 0.0
         return
     c, s = np.cos(yaw), np.sin(yaw)
     for r in range(n):
@@ -633,17 +905,29 @@ def _trace_layer(
                 out[w, a, r] = min(tq, max_range)
                 continue
             dq = d[q]
+            step = dq
             if dq < eps:
-                # Secant through the last two samples to the zero crossing: it closes
-                # the epsilon gap and undoes a slight overshoot of the interpolated field.
-                slope = d_prev[q] - dq
-                step = dq * (tq - t_prev[q]) / slope if slope > 1e-9 else dq
-                hit = min(max(tq + step, t_prev[q]), max_range)
-                out[w, a, r] = hit
-                if hit < best[sector[r]]:
-                    best[sector[r]] = hit
-                continue
-            t[kept] = tq + dq
+                # The common case stays inline, off the call to _settle (which cost 7% of a
+                # full scan when every hit took it): a steep fall outside any kink cell.
+                slope = (d_prev[q] - dq) / (tq - t_prev[q])
+                if (
+                    dq > 0.0
+                    and slope >= _STEEP
+                    and not _kink_cell(kinks, gx0 + tq * dir_x[q], gy0 + tq * dir_y[q])
+                ):
+                    hit = tq + dq / slope
+                else:
+                    hit, dq, step = _settle(
+                        values, kinks, 0, 0.0, oz2, spacing, level, eps, gx0, gy0, dir_x[q],
+                        dir_y[q], t_prev[q], d_prev[q], tq, dq,
+                    )  # fmt: skip
+                if hit >= 0.0:
+                    hit = min(hit, max_range)
+                    out[w, a, r] = hit
+                    if hit < best[sector[r]]:
+                        best[sector[r]] = hit
+                    continue
+            t[kept] = tq + step
             t_prev[kept] = tq
             d_prev[kept] = dq
             dir_x[kept] = dir_x[q]
@@ -657,19 +941,18 @@ def _trace_layer(
 
 @nb.njit(cache=True, parallel=True, fastmath=_FAST)
 def _trace_kernel(
-    values, nz, origin, spacing, state, cos_k, sin_k, m, max_range, level, eps, max_steps,
-    full, scan,
+    values, kinks, nz, origin, spacing, state, cos_k, sin_k, m, max_range, level, eps,
+    max_steps, full, scan,
 ):  # fmt: skip
     """Every agent's scan, ``scan`` (W, A, n_rays) m, sphere-traced through ``values``:
     by the SIMD tracer when the grid is one layer (``_ray_grid``), else through the
-    full 3D grid; ``m`` sectors."""
+    full 3D grid; ``kinks`` its kink cells (``_ray_fields``), ``m`` sectors."""
     n_agents = state.shape[1]
     total = state.shape[0] * n_agents
     n = cos_k.shape[0]
     sector = np.arange(n) // (n // m)
     layer = values.shape[2] == 1
     flat = values.reshape(-1)
-    nx, ny = values.shape[0], values.shape[1]
     for chunk in nb.prange((total + _AGENTS_PER_CHUNK - 1) // _AGENTS_PER_CHUNK):
         # One statement per array: unpacking a tuple of arrays counts as an alias.
         t = np.empty(n)
@@ -686,14 +969,14 @@ def _trace_kernel(
             yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
             if layer:
                 _trace_layer(
-                    flat, nx, ny, nz, origin, spacing,
+                    values, kinks, flat, nz, origin, spacing,
                     state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
                     cos_k, sin_k, sector, max_range, level, eps, max_steps, full,
                     scan, w, a, t, t_prev, d_prev, dir_x, dir_y, d, ray, best,
                 )  # fmt: skip
             else:
                 _scan_one(
-                    values, nz, origin, spacing,
+                    values, kinks, nz, origin, spacing,
                     state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
                     cos_k, sin_k, sector, max_range, level, eps, max_steps, full,
                     scan[w, a], t, t_prev, d_prev, dir_x, dir_y, ray, best,
@@ -710,6 +993,7 @@ def _lidar_kernel(
     m,
     max_range,
     nearest,
+    k_nb,
     points,
     range_noise,
     nb_noise,
@@ -725,7 +1009,7 @@ def _lidar_kernel(
     n_rays = cos_k.shape[0]
     per = n_rays // m
     noisy = range_noise.shape[0] > 0
-    o_sec = 15 + 3 * (n_agents - 1)
+    o_sec = 15 + 3 * k_nb
     per_chunk = max(_AGENTS_PER_CHUNK // n_agents, 1)  # worlds per parallel work item
     for chunk in nb.prange((n_worlds + per_chunk - 1) // per_chunk):
         rel = np.empty((n_agents, 3))
@@ -746,8 +1030,11 @@ def _lidar_kernel(
                     o[d] = state[w, a, 3 + d]
                 write_rotation(qw, qx, qy, qz, o, 3)
                 write_waypoint(state, waypoint, informed, w, a, o, 12)
-                write_neighbours(state, w, a, nb_noise, nearest, rel, dist, order, o, 15)
                 c, s = np.cos(yaw), np.sin(yaw)
+                write_neighbours(
+                    state, w, a, nb_noise, nearest, rel, dist, order, o, 15, k_nb,
+                    max_range * c, max_range * s,
+                )  # fmt: skip
                 for sec in range(m):
                     k = sec * per
                     for r in range(sec * per + 1, (sec + 1) * per):
@@ -843,8 +1130,9 @@ def _bearing(dx, dy):
 
 
 @nb.njit(cache=True, parallel=True)
-def _column_scan_kernel(columns, state, cos_k, sin_k, max_range, scan):
-    """Every agent's scan, ``scan`` (W, A, n_rays) m, from the columns' exact hits."""
+def _column_scan_kernel(columns, layout, state, cos_k, sin_k, max_range, scan):
+    """Every agent's scan, ``scan`` (W, A, n_rays) m, from the exact hits with the columns
+    (L, C, 5) of each world's layout ``layout[w]``."""
     n_agents = state.shape[1]
     total = state.shape[0] * n_agents
     n = cos_k.shape[0]
@@ -856,6 +1144,6 @@ def _column_scan_kernel(columns, state, cos_k, sin_k, max_range, scan):
             a = k - w * n_agents
             yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
             _intersect_columns(
-                columns, state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
+                columns[layout[w]], state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
                 cos_k, sin_k, max_range, scan[w, a], dir_x, dir_y,
             )  # fmt: skip

@@ -11,7 +11,7 @@ import numpy as np
 
 from swarmkit.core.errors import require
 from swarmkit.core.registry import WORLDS
-from swarmkit.worlds.base import World
+from swarmkit.core.world import World
 from swarmkit.worlds.esdf import FAR, constant_esdf
 from swarmkit.worlds.tracks import (
     COLUMN_START,

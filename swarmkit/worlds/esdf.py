@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -21,7 +20,8 @@ import trimesh
 from scipy import ndimage
 
 from swarmkit.core.errors import ConfigError
-from swarmkit.worlds.base import Esdf
+from swarmkit.core.files import atomic_path
+from swarmkit.core.world import Esdf
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +100,7 @@ def _load(path: Path, shape: tuple[int, int, int]) -> Esdf | None:
                 return None
             return Esdf(z["origin"], float(z["spacing"]), z["values"])
     except Exception as exc:  # a truncated or foreign file: rebuild it
-        log.warning("ignoring unreadable ESDF cache file %s (%s)", path, exc)
+        log.warning("unreadable ESDF cache file %s (%s): building it again", path, exc)
         return None
 
 
@@ -108,22 +108,14 @@ def _save(path: Path, esdf: Esdf) -> None:
     # Written to a temporary file in the same folder and renamed, so that a reader
     # (another worker building the same world) never sees a partial file.
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.stem, suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(
-                    f,
-                    version=FORMAT_VERSION,
-                    origin=esdf.origin,
-                    spacing=esdf.spacing,
-                    values=esdf.values,
-                )
-            os.chmod(tmp, 0o644)  # mkstemp makes it private; the cache is shared
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(
+                f,
+                version=FORMAT_VERSION,
+                origin=esdf.origin,
+                spacing=esdf.spacing,
+                values=esdf.values,
+            )
     except OSError as exc:
         log.warning("could not write ESDF cache file %s (%s); continuing without", path, exc)
 

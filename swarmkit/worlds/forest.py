@@ -11,8 +11,10 @@ import numpy as np
 
 from swarmkit.core.errors import require
 from swarmkit.core.registry import WORLDS
-from swarmkit.worlds.base import World, columns_mesh
+from swarmkit.core.world import World, WorldBatch
+from swarmkit.worlds.base import columns_mesh
 from swarmkit.worlds.esdf import column_esdf
+from swarmkit.worlds.layouts import as_range, check_ranges, draw_into, midpoint
 from swarmkit.worlds.tracks import (
     check_column_world,
     parse_tracks,
@@ -50,8 +52,8 @@ class Forest(World):
     class Params:
         track: str = "1"  # -, name of the flown track: "1".."10" or one of `tracks`
         seed: int = 0  # -, seed of the tree positions (numpy default_rng)
-        n_trees: int = 104  # count, trees in the forest (PACNav, section 5.2)
-        trunk_radius: float = 0.25  # m, radius of every trunk
+        n_trees: int | tuple[int, int] = 104  # count, trees in the forest (PACNav, section 5.2)
+        trunk_radius: float | tuple[float, float] = 0.25  # m, radius of every trunk
         area: tuple[float, float] = (50.0, 50.0)  # m, x and y size of the forest, centred on 0
         margin: float = 3.0  # m, free border between the forest and the bounds
         height: float = 5.0  # m, ceiling; the floor is z = 0
@@ -63,8 +65,7 @@ class Forest(World):
         tracks: dict[str, Any] = field(default_factory=dict)  # m, more tracks (parse_track)
 
         def __post_init__(self) -> None:
-            require(self.n_trees >= 0, "n_trees", self.n_trees, "must be >= 0")
-            require(self.trunk_radius > 0, "trunk_radius", self.trunk_radius, "must be > 0 m")
+            check_ranges(self, "n_trees", "trunk_radius")
             require(
                 self.min_tree_spacing >= 0,
                 "min_tree_spacing",
@@ -94,12 +95,14 @@ class Forest(World):
         hi = np.array([0.5 * ax + p.margin, 0.5 * ay + p.margin, p.height])
         # One forest for all tracks, as in section 5.2 (ten experiments in one forest):
         # trees are rejection-sampled clear of the waypoints and starts of every track.
+        # Ranges are drawn per layout with world.layouts=per_world; this layout takes
+        # their midpoints.
         trees = place_columns(
             np.random.default_rng(p.seed),
-            p.n_trees,
+            round(midpoint(p.n_trees)),
             (-0.5 * ax, -0.5 * ay),
             (0.5 * ax, 0.5 * ay),
-            p.trunk_radius,
+            midpoint(p.trunk_radius),
             (lo[2] - OVERHANG, hi[2] + OVERHANG),
             list(tracks.values()),
             p.clearance,
@@ -119,3 +122,23 @@ class Forest(World):
             mesh=columns_mesh(drawn),
         )
         self.validate_track(self.track, agent_radius, n_agents, "world.track")
+
+    procedural = True
+    layout_params = ("n_trees", "trunk_radius", "clearance", "min_tree_spacing")
+
+    @property
+    def max_columns(self) -> int:
+        return int(as_range(self.params.n_trees)[1])
+
+    def draw_layouts(self, batch: WorldBatch, worlds: np.ndarray, seeds: np.ndarray) -> None:
+        p = self.params
+        ax, ay = p.area
+        lo, hi = self.bounds_lo, self.bounds_hi
+        n_lo, n_hi = as_range(p.n_trees)
+        draw_into(
+            batch, worlds, seeds,
+            n_columns=(int(n_lo), int(n_hi)), radius=as_range(p.trunk_radius),
+            area_lo=(-0.5 * ax, -0.5 * ay), area_hi=(0.5 * ax, 0.5 * ay),
+            z_range=(lo[2] - OVERHANG, hi[2] + OVERHANG), clearance=p.clearance,
+            min_spacing=p.min_tree_spacing, count_key="n_trees",
+        )  # fmt: skip

@@ -13,7 +13,7 @@ import numpy as np
 
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import WORLDS
-from swarmkit.worlds.base import World
+from swarmkit.core.world import World
 from swarmkit.worlds.esdf import (
     DEFAULT_BAND,
     MESH_EXTENSIONS,
@@ -22,7 +22,7 @@ from swarmkit.worlds.esdf import (
     mesh_esdf,
     prepare_mesh,
 )
-from swarmkit.worlds.tracks import check_track_choice, parse_tracks, select_track
+from swarmkit.worlds.tracks import RANDOM, check_track_choice, parse_tracks, select_track
 
 MAX_NODES = 200_000_000  # ESDF grid nodes (800 MB of float32) beyond which we refuse
 
@@ -68,11 +68,11 @@ class MeshWorld(World):
                 self.waypoint_radius > 0, "waypoint_radius", self.waypoint_radius, "must be > 0 m"
             )
             require(
-                len(self.tracks) > 0,
+                len(self.tracks) > 0 or self.track == RANDOM,
                 "tracks",
                 self.tracks,
                 "at least one track {name: {waypoints: [{position: [x, y, z]}], "
-                "starts: [[x, y, z], ...]}}",
+                "starts: [[x, y, z], ...]}}, or track: random",
             )
             if self.track:
                 check_track_choice(self.track, [], self.tracks, self.waypoint_radius)
@@ -118,7 +118,7 @@ class MeshWorld(World):
             bounds_hi=hi,
             esdf=mesh_esdf(mesh, lo, hi, p.esdf_spacing, band=p.exact_band),
             tracks=tracks,
-            track=select_track(tracks, p.track or next(iter(tracks))),
+            track=select_track(tracks, p.track or next(iter(tracks), "")),
             mesh=mesh,
         )
         self.validate_track(self.track, agent_radius, n_agents, "world.track")

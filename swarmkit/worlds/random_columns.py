@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from swarmkit.core.errors import require
 from swarmkit.core.registry import WORLDS
-from swarmkit.worlds.base import World, columns_mesh
+from swarmkit.core.world import World, WorldBatch
+from swarmkit.worlds.base import columns_mesh
 from swarmkit.worlds.esdf import column_esdf
+from swarmkit.worlds.layouts import as_range, check_ranges, draw_into, midpoint
 from swarmkit.worlds.tracks import (
     COLUMN_TRACKS,
     check_column_world,
@@ -36,8 +37,8 @@ class RandomColumns(World):
     class Params:
         track: str = "1"  # -, name of the flown track: "1".."4" (Table 5.2) or one of `tracks`
         seed: int = 0  # -, seed of the column positions (numpy default_rng)
-        n_columns: int = 100  # count, columns in the area (section 5.1)
-        column_radius: float = 0.2  # m, radius of every column
+        n_columns: int | tuple[int, int] = 100  # count, columns in the area (section 5.1)
+        column_radius: float | tuple[float, float] = 0.2  # m, radius of every column
         area: tuple[float, float] = (20.0, 20.0)  # m, x and y size of the column area
         margin: float = 3.0  # m, free border between the column area and the bounds
         height: float = 4.0  # m, ceiling; the floor is z = 0
@@ -48,8 +49,7 @@ class RandomColumns(World):
         tracks: dict[str, Any] = field(default_factory=dict)  # m, more tracks (parse_track)
 
         def __post_init__(self) -> None:
-            require(self.n_columns >= 0, "n_columns", self.n_columns, "must be >= 0")
-            require(self.column_radius > 0, "column_radius", self.column_radius, "must be > 0 m")
+            check_ranges(self, "n_columns", "column_radius")
             check_column_world(self, COLUMN_TRACKS)
 
     def __init__(
@@ -64,12 +64,14 @@ class RandomColumns(World):
         # Rejection sampling against the footprints of every track of this world, not
         # only the flown one, so the layout of a seed is the same for all tracks and no
         # seed can put a column in a waypoint or on a start (tracks.place_columns).
+        # A range of counts or radii is drawn per layout with world.layouts=per_world; the
+        # world's own layout takes their midpoints.
         columns = place_columns(
             np.random.default_rng(p.seed),
-            p.n_columns,
+            round(midpoint(p.n_columns)),
             (0.0, -0.5 * ay),
             (ax, 0.5 * ay),
-            p.column_radius,
+            midpoint(p.column_radius),
             (lo[2] - OVERHANG, hi[2] + OVERHANG),
             list(tracks.values()),
             p.clearance,
@@ -87,3 +89,23 @@ class RandomColumns(World):
             mesh=columns_mesh(drawn),
         )
         self.validate_track(self.track, agent_radius, n_agents, "world.track")
+
+    procedural = True
+    layout_params = ("n_columns", "column_radius", "clearance")
+
+    @property
+    def max_columns(self) -> int:
+        return int(as_range(self.params.n_columns)[1])
+
+    def draw_layouts(self, batch: WorldBatch, worlds: np.ndarray, seeds: np.ndarray) -> None:
+        p = self.params
+        ax, ay = p.area
+        lo, hi = self.bounds_lo, self.bounds_hi
+        n_lo, n_hi = as_range(p.n_columns)
+        draw_into(
+            batch, worlds, seeds,
+            n_columns=(int(n_lo), int(n_hi)), radius=as_range(p.column_radius),
+            area_lo=(0.0, -0.5 * ay), area_hi=(ax, 0.5 * ay),
+            z_range=(lo[2] - OVERHANG, hi[2] + OVERHANG), clearance=p.clearance,
+            min_spacing=0.0, count_key="n_columns",
+        )  # fmt: skip

@@ -13,9 +13,10 @@ from typing import Any
 import numpy as np
 
 from swarmkit.core.errors import ParamError
-from swarmkit.worlds.base import Track, Waypoint
+from swarmkit.core.world import Track, Waypoint
 
 N_STARTS = 8  # start positions per shipped track: the most agents a track takes
+RANDOM = "random"  # the track name that draws a random track per world and episode
 START_SPACING = 1.5  # m, between neighbouring start positions
 PER_ROW = 4  # start positions side by side in one row of the formation
 
@@ -213,8 +214,10 @@ def check_track_choice(
     """Validate the config's extra tracks and that ``track`` names a shipped or extra one."""
     parse_tracks(extra, radius)
     names = [*shipped, *map(str, extra)]
-    if track not in names:
-        raise ParamError("track", track, "one of " + ", ".join(repr(n) for n in names))
+    if track != RANDOM and track not in names:
+        raise ParamError(
+            "track", track, "one of " + ", ".join(repr(n) for n in [*names, RANDOM])
+        )
 
 
 def check_column_world(p: Any, shipped: Sequence[str]) -> None:
@@ -242,10 +245,15 @@ def check_column_world(p: Any, shipped: Sequence[str]) -> None:
     check_track_choice(p.track, shipped, p.tracks, p.waypoint_radius)
 
 
-def select_track(tracks: Mapping[str, Track], name: str, field: str = "track") -> Track:
-    """The track called ``name`` or a ParamError listing the available ones."""
+def select_track(
+    tracks: Mapping[str, Track], name: str, field: str = "track"
+) -> Track | None:
+    """The track called ``name``, None for random tracks (``random``), or a ParamError
+    listing the available ones."""
+    if name == RANDOM:
+        return None
     if name not in tracks:
-        raise ParamError(field, name, "one of " + ", ".join(repr(t) for t in tracks))
+        raise ParamError(field, name, "one of " + ", ".join(repr(t) for t in [*tracks, RANDOM]))
     return tracks[name]
 
 

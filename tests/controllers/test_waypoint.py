@@ -76,7 +76,7 @@ def test_flying_into_a_column_ends_as_an_obstacle_collision_at_the_right_step():
     start = env.state[0, 0, 0:3].copy()
     toward = np.array([cx, cy, start[2]]) - start
     toward /= np.linalg.norm(toward)
-    env.wp_position[0] = np.array([cx, cy, start[2]]) + 3.0 * toward  # behind the column
+    env.wp_position[:, 0] = np.array([cx, cy, start[2]]) + 3.0 * toward  # behind the column
     controller = CONTROLLERS.build("waypoint", {}, "controller", env=env)
     controller.aim_offset[:] = 0.0
     obs = env.reset()

@@ -57,3 +57,59 @@ def test_pettingzoo_seed_test():
     parallel_seed_test(
         lambda: ParallelSwarmEnv.from_overrides([*EMPTY, "env.n_agents=2", "env.start_jitter=0.05"])
     )
+
+
+PER_WORLD = [
+    "world=random_columns",
+    "world.layouts=per_world",
+    "world.track=random",
+    "sensor=lidar",
+    "reward.obstacle_avoidance.variant=lidar",
+]
+
+
+def test_gymnasium_worlds_of_their_own_draw_anew_at_the_autoreset():
+    env = GymVectorEnv.from_overrides(
+        [*PER_WORLD, "env.n_worlds=3", "env.n_agents=2", "env.max_steps=4", "reset=start"]
+    )
+    obs, _ = env.reset(seed=5)
+    batch = env.env.worlds
+    seeds = batch.layout_seed.copy()
+    columns = [batch.world_columns(w).copy() for w in range(3)]
+    assert len(set(seeds.tolist())) == 3
+    hover = np.tile(env.env.dynamics.hover_action(), (6, 1))
+    for _ in range(4):
+        obs, _, term, trunc, info = env.step(hover)
+    # Hovering 4 steps: every world times out, and starts again in a layout of its own.
+    assert trunc.all() and not term.any() and (info["end_reason"] == "timeout").all()
+    assert info["final_obs"].shape == obs.shape == (6, env.single_observation_space.shape[0])
+    assert not (set(batch.layout_seed.tolist()) & set(seeds.tolist()))
+    for w in range(3):
+        assert not np.array_equal(batch.world_columns(w), columns[w])
+    # The first observation of the new episode reads the new layout: the rays from the
+    # new start formation end on the world's own new columns.
+    from swarmkit.sensors.lidar import cast_rays
+
+    sim = env.env
+    for w in range(3):
+        world = sim.world
+        saved = world.columns
+        world.columns = batch.world_columns(w)  # cast as in a world of these columns alone
+        try:
+            want = cast_rays(world, batch.starts[w], np.full(2, batch.start_yaw[w]))
+        finally:
+            world.columns = saved
+        np.testing.assert_allclose(sim.sensor.scan[w], want, atol=1e-5)
+        assert (want < 10.0).any()  # some ray hits a column
+
+
+def test_pettingzoo_api_with_a_layout_of_its_own():
+    env = ParallelSwarmEnv.from_overrides([*PER_WORLD, "env.n_agents=3", "env.max_steps=50"])
+    parallel_api_test(env, num_cycles=120)
+    obs, _ = env.reset(seed=2)
+    first = env.env.worlds.layout_seed[0]
+    assert env.env.worlds.per_world and first >= 0
+    env.reset(seed=3)
+    assert env.env.worlds.layout_seed[0] != first
+    env.reset(seed=2)
+    assert env.env.worlds.layout_seed[0] == first  # a seed gives its layout again

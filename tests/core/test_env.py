@@ -244,3 +244,30 @@ def test_a_margin_set_during_training_flies_as_one_built_in():
 def test_a_negative_collision_margin_is_refused():
     with pytest.raises(ConfigError, match=r"env\.collision_margin=-0\.1: must be >= 0"):
         swarmkit.make_env(["env.collision_margin=-0.1"])
+
+
+def test_make_env_takes_overrides_as_keyword_arguments():
+    env = swarmkit.make_env(
+        ["world=empty", "world.track=line", "sensor=lidar"],
+        seed=3,
+        **{"env.n_worlds": 2, "env.uninformed": [1], "reward.obstacle_avoidance.variant": "lidar"},
+    )
+    assert (env.n_worlds, env.num_envs, env.seed_value) == (2, 8, 3)
+    assert env.informed.tolist() == [[True, False, True, True]] * 2
+    with pytest.raises(ConfigError, match="n_wrolds"):
+        swarmkit.make_env(**{"env.n_wrolds": 2})
+
+
+def test_the_vec_env_is_a_face_over_the_simulation():
+    from swarmkit.core.env import SwarmVecEnv
+    from swarmkit.core.simulation import Simulation
+
+    env = swarmkit.make_env(
+        ["env.n_worlds=2", "world=empty", "world.track=line", "sensor=lidar"],
+        **{"reward.obstacle_avoidance.variant": "lidar"},
+    )
+    assert isinstance(env.sim, Simulation) and not isinstance(env.sim, SwarmVecEnv)
+    assert env.state is env.sim.state and env.world is env.sim.world
+    # SB3's set_attr reaches the simulation's attributes, where the step reads them.
+    env.set_attr("seed_value", 11)
+    assert env.sim.seed_value == 11

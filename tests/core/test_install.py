@@ -74,9 +74,9 @@ def test_wheel_ships_configs_and_composes_from_anywhere(installed, tmp_path):
     shipped = sorted(p.relative_to(conf).as_posix() for p in Path(conf).rglob("*.yaml"))
     ours = sorted(p.relative_to(ROOT / "conf").as_posix() for p in (ROOT / "conf").rglob("*.yaml"))
     assert shipped == ours and "experiment/lidar.yaml" in shipped and "config.yaml" in shipped
-    plugins = _sh(installed, "-m", "swarmkit.core.cli", "plugins", cwd=tmp_path)
+    plugins = _sh(installed, "-m", "swarmkit.apps.cli", "plugins", cwd=tmp_path)
     assert "quadrotor" in plugins and "random_columns" in plugins
-    cfg = _sh(installed, "-m", "swarmkit.core.cli", "config", "+experiment=lidar", cwd=tmp_path)
+    cfg = _sh(installed, "-m", "swarmkit.apps.cli", "config", "+experiment=lidar", cwd=tmp_path)
     assert "name: lidar" in cfg
     # The console script itself, as a user types it.
     script = installed.parent / "swarmkit"
@@ -84,13 +84,13 @@ def test_wheel_ships_configs_and_composes_from_anywhere(installed, tmp_path):
 
 
 def test_third_party_plugins_are_used_by_name(installed, tmp_path):
-    plugins = _sh(installed, "-m", "swarmkit.core.cli", "plugins", cwd=tmp_path)
+    plugins = _sh(installed, "-m", "swarmkit.apps.cli", "plugins", cwd=tmp_path)
     rows = {tuple(line.split()[:2]): line.split()[2] for line in plugins.splitlines()[1:]}
     assert rows[("dynamics", "velocity_command")] == "swarmkit-example-plugins"
     assert rows[("reward", "altitude")] == "swarmkit-example-plugins"
     # The plugin's own yaml is on the config search path: pick it like a built-in.
     cfg = _sh(
-        installed, "-m", "swarmkit.core.cli", "config", "dynamics=velocity_command", cwd=tmp_path
+        installed, "-m", "swarmkit.apps.cli", "config", "dynamics=velocity_command", cwd=tmp_path
     )
     assert "name: velocity_command" in cfg and "speed_max: 2.0" in cfg
     # Build it and step it through the registry, as the env does.
@@ -116,3 +116,20 @@ def test_third_party_plugins_are_used_by_name(installed, tmp_path):
     assert _sh(installed, "-c", code, cwd=tmp_path).strip() == (
         "dynamics.speed_max='fast': expected a number"
     )
+    # The altitude term joins the fused reward pass with its own per-agent function, and
+    # scores what its own compute does.
+    code = (
+        "import numpy as np, swarmkit\n"
+        "env = swarmkit.make_env(['+reward.altitude.weight=-1', '+reward.altitude.height=2.5',"
+        " 'env.n_worlds=2'])\n"
+        "r = env.rewards\n"
+        "print(r.fused, 'altitude' in r.fused_names)\n"
+        "env.step_arrays(np.zeros((env.num_envs, 4)))\n"
+        "fused = r.last_terms()['altitude'].copy()\n"
+        "out = np.empty_like(env.reward)\n"
+        "r.compute(env.ctx, out, fused=False)\n"
+        "z = env.positions[..., 2]\n"
+        "print(np.array_equal(fused, r.last_terms()['altitude']),"
+        " np.allclose(fused, -np.abs(z - 2.5), rtol=0, atol=1e-12))\n"
+    )
+    assert _sh(installed, "-c", code, cwd=tmp_path).split() == ["True", "True", "True", "True"]

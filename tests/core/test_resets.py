@@ -121,7 +121,7 @@ def test_shared_buffer_takes_saves_from_every_world_in_order():
         + ["reset.p_save=1.0", "reset.capacity=3"]
     )
     cp = env.reset_strategy
-    assert cp.state.shape[0] == 1 and cp.count.shape == (1, env.n_waypoints)
+    assert cp.state.shape[0] == 1 and cp.count.shape == (1, env.max_waypoints)
     env.state[:, :, 0] = np.arange(5.0)[:, None]  # world w's swarm is at x = w
     env.wp_index[:, 0] = 1
     passed = np.zeros((5, 2), dtype=bool)

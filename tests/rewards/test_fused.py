@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 import pytest
 
 from swarmkit.core.env import make_env
 from swarmkit.core.registry import REWARDS
-from swarmkit.rewards.base import RewardTerm
+from swarmkit.core.reward import FusedTerm, RewardTerm
 from swarmkit.rewards.separation import Separation
 
 LIDAR = ["sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
@@ -30,14 +31,9 @@ def _both_ways(env):
     fused_out = np.empty_like(env.reward)
     manager.compute(env.ctx, fused_out)
     fused_terms = {k: v.copy() for k, v in manager.last_terms().items()}
-    plan, manager._fused = manager._fused, None
-    try:
-        single_out = np.empty_like(env.reward)
-        manager.compute(env.ctx, single_out)
-        single_terms = manager.last_terms()
-    finally:
-        manager._fused = plan
-    return fused_out, fused_terms, single_out, single_terms
+    single_out = np.empty_like(env.reward)
+    manager.compute(env.ctx, single_out, fused=False)
+    return fused_out, fused_terms, single_out, manager.last_terms()
 
 
 @pytest.mark.parametrize(
@@ -90,15 +86,66 @@ def registered(monkeypatch):
     return register
 
 
-def test_a_plugin_from_elsewhere_turns_the_fused_pass_off(registered):
+def test_a_term_without_a_fused_function_runs_beside_the_fused_pass(registered):
     registered("test_constant_bonus", ConstantBonus)
     env = _flown(["+reward.bonus.term=test_constant_bonus", "+reward.bonus.weight=0.5"], 5)
-    assert not env.rewards.fused
-    out = np.empty_like(env.reward)
-    env.rewards.compute(env.ctx, out)
-    terms = env.rewards.last_terms()
-    assert np.all(terms["bonus"] == 0.5)
-    assert np.allclose(out, sum(terms.values()), rtol=0, atol=1e-12)
+    manager = env.rewards
+    assert not manager.fused
+    assert "bonus" not in manager.fused_names
+    assert len(manager.fused_names) == len(manager.names) - 1  # the nine others stay fused
+    fused_out, fused_terms, single_out, single_terms = _both_ways(env)
+    assert np.all(fused_terms["bonus"] == 0.5)
+    assert np.array_equal(fused_out, single_out)
+    for name in fused_terms:
+        assert np.array_equal(fused_terms[name], single_terms[name]), name
+
+
+@nb.njit(cache=True, inline="always")
+def altitude_error(position, params, w, a):
+    """|z - params[0]|: a term's per-agent function defined outside swarmkit."""
+    return abs(position[w, a, 2] - params[0])
+
+
+@nb.njit(cache=True, parallel=True)
+def _altitude_kernel(position, height, out):
+    params = np.array([height])
+    for w in nb.prange(out.shape[0]):
+        for a in range(out.shape[1]):
+            out[w, a] = altitude_error(position, params, w, a)
+
+
+class AltitudeError(RewardTerm):
+    """A plugin from outside swarmkit that joins the fused pass with its own function."""
+
+    @dataclass
+    class Params:
+        height: float = 2.0  # m
+
+    def fused(self):
+        return FusedTerm(altitude_error, ("position", "params"), (self.params.height,))
+
+    def compute(self, ctx, out):
+        _altitude_kernel(ctx.position, self.params.height, out)
+
+
+def test_a_term_from_elsewhere_joins_the_fused_pass(registered):
+    registered("test_altitude_error", AltitudeError)
+    env = _flown(["+reward.altitude.term=test_altitude_error", "+reward.altitude.weight=-2"], 20)
+    manager = env.rewards
+    assert manager.fused and "altitude" in manager.fused_names
+    fused_out, fused_terms, single_out, single_terms = _both_ways(env)
+    z = env.positions[..., 2]
+    assert np.allclose(fused_terms["altitude"], -2.0 * np.abs(z - 2.0), rtol=0, atol=1e-12)
+    assert np.array_equal(fused_out, single_out)
+    for name in fused_terms:
+        assert np.array_equal(fused_terms[name], single_terms[name]), name
+
+
+def test_a_fused_term_must_name_inputs_of_the_pass():
+    with pytest.raises(TypeError, match="altitude"):
+        FusedTerm(altitude_error, ("altitude", "params"))
+    with pytest.raises(TypeError, match="extra"):
+        FusedTerm(altitude_error, ("position", "extra"))
 
 
 class DoubledSeparation(Separation):
@@ -123,21 +170,32 @@ def test_a_subclass_that_overrides_compute_is_scored_by_its_compute(registered):
     assert np.array_equal(doubled, 2.0 * plain * weight)
 
 
-def test_a_changed_term_source_flushes_the_fused_kernel_cache():
-    from pathlib import Path
+def test_an_edited_term_source_gets_a_kernel_of_its_own(tmp_path, monkeypatch):
+    """The generated kernel's file is named by the term sources, so an edit is never stale."""
+    import importlib
+    import sys
 
-    import swarmkit.rewards.fused as fused
+    from swarmkit.core import fused
 
-    cache = fused.fused_rewards._cache
-    stamp = Path(cache.cache_path) / "fused_rewards.sources"
-    flushed = []
-    real_flush = cache.flush
-    cache.flush = lambda: flushed.append(True)
-    try:
-        stamp.write_text("a digest of other sources")
-        fused._flush_if_sources_changed()
-        assert flushed == [True] and stamp.read_text() != "a digest of other sources"
-        fused._flush_if_sources_changed()  # unchanged sources: kept
-        assert flushed == [True]
-    finally:
-        cache.flush = real_flush
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    module = tmp_path / "edited_term.py"
+    template = (
+        "import numba as nb\n\n@nb.njit(cache=True)\n"
+        "def value(position, w, a):\n    return {}\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    results = []
+    for constant in ("1.0", "2.0"):
+        module.write_text(template.format(constant))
+        sys.modules.pop("edited_term", None)
+        importlib.invalidate_caches()
+        fn = importlib.import_module("edited_term").value
+        kernel = fused.build_kernel([FusedTerm(fn, ("position",))], [0], True)
+        pos = np.zeros((2, 3, 3))
+        values = np.zeros((1, 2, 3))
+        out = np.zeros((2, 3))
+        inputs = [pos if name != "esdf" else np.zeros((2, 3)) for name in fused.FUSED_INPUTS]
+        kernel(np.array([1.0]), np.zeros((1, 1)), *inputs, values, out)
+        results.append(float(out[0, 0]))
+    assert results == [1.0, 2.0]
+    assert len(list((tmp_path / "cache" / "swarmkit_fused").glob("swarmkit_fused_*.py"))) == 2

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from swarmkit.core.errors import ConfigError
-from swarmkit.core.registry import SENSORS
+from swarmkit.core.registry import SENSORS, WORLDS
 from swarmkit.sensors.lidar import Lidar, _ray_grid, cast_rays
 from swarmkit.worlds.base import Esdf, Track, Waypoint, World, column_sdf
 
@@ -213,6 +213,58 @@ def _near_silhouette(columns, origins, headings, hit, tol) -> np.ndarray:
         perp = np.abs(ox * dy - oy * dx)
         near |= (np.abs(perp - r) < tol) & (along > 0) & (along - r < hit + tol)
     return near
+
+
+def _two_nearest_surfaces(columns, points) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (n,) from 2D ``points`` (n, 2) to the nearest and second-nearest column
+    surface, m (negative inside)."""
+    d = np.linalg.norm(points[:, None, :] - columns[None, :, :2], axis=-1) - columns[:, 2]
+    d.partition(1, axis=1)
+    return d[:, 0], d[:, 1]
+
+
+def test_esdf_hits_lie_on_the_columns_from_random_poses():
+    # A layout no other test flies (world.seed=41): 100 columns of 0.2 m, some nearly
+    # touching or overlapping. 1000 random poses at least an agent radius (0.3 m) from
+    # every column, 60 rays each, traced through the 0.1 m ESDF as in a full scan.
+    world = WORLDS.build("random_columns", {"seed": 41}, "world", agent_radius=0.3, n_agents=4)
+    rng = np.random.default_rng(5)
+    p = rng.uniform([-3.0, -13.0, 0.5], [23.0, 13.0, 3.5], size=(8000, 3))
+    p = p[world.sdf(p) > 0.3][:1000]
+    yaw = rng.uniform(-np.pi, np.pi, len(p))
+    got = cast_rays(world, p, yaw, 60, 10.0, tracer="esdf").reshape(-1)
+    origins = np.repeat(p, 60, axis=0)
+    headings = (yaw[:, None] + 2 * np.pi * np.arange(60) / 60).reshape(-1)
+    cols = world.columns
+    want = analytic_ranges(cols, origins, headings, 10.0)
+    thick = analytic_ranges(cols, origins, headings, 10.0, dr=0.01)
+    thin = analytic_ranges(cols, origins, headings, 10.0, dr=-0.01)
+    ray = np.stack([np.cos(headings), np.sin(headings)], axis=1)
+    surface, second = _two_nearest_surfaces(cols, origins[:, :2] + got[:, None] * ray)
+    exact_gap = np.add(*_two_nearest_surfaces(cols, origins[:, :2] + want[:, None] * ray))
+    hit = got < 10.0
+    # A hit in a gap narrower than one grid cell between two columns (the distances to
+    # both add up to less than 0.1 m) cannot be told from a surface by the grid's nodes.
+    gap = (hit & (surface + second < 0.1)) | ((want < 10.0) & (exact_gap < 0.1))
+    bracketed = (got >= thick - 1e-9) & (got <= thin + 1e-9)
+    err = np.abs(surface[hit & ~gap])
+    print(
+        f"\nESDF hits from random poses: {got.size} rays, {hit.sum()} hits, "
+        f"{err.max() * 100:.2f} cm farthest from a column outside gaps; {gap.sum()} rays "
+        f"at gaps, there up to {np.abs(surface[hit & gap]).max() * 100:.2f} cm, "
+        f"{(~bracketed).sum()} outside the 1 cm bracket"
+    )
+    assert p.shape[0] == 1000 and hit.sum() > 15_000  # measured: 19990 hits
+    # Everywhere but at such gaps: the hit point lies within 1 cm of a column's surface
+    # (measured: 0.80 cm) and the range between those of columns 1 cm thicker and thinner,
+    # so no ray stops in free space or passes through a column.
+    assert err.max() <= 0.01
+    assert np.all(bracketed | gap)
+    # At the gaps (0.7% of the rays), measured: 16 rays outside the bracket and hits within
+    # 2.0 cm of a column; with the bilinear field alone there, 82 and 3.5 cm.
+    assert gap.mean() < 0.02
+    assert (~bracketed).mean() < 0.001
+    assert np.abs(surface[hit]).max() <= 0.03
 
 
 @pytest.mark.parametrize("tracer", ["esdf", "columns"])

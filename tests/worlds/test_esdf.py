@@ -113,9 +113,8 @@ def test_cache_second_build_loads_from_disk(cache):
     lo, hi = m.bounds[0] - 0.5, m.bounds[1] + 0.5
     first = E.mesh_esdf(m, lo, hi, 0.04)
     assert not first.meta["from_cache"]
-    files = list((cache / "esdf").glob("*.npz"))
-    assert [f.stem for f in files] == [first.meta["key"]]
-    assert not list((cache / "esdf").glob("*.tmp"))  # written atomically
+    # Written atomically: the one file, no temporary one beside it.
+    assert [f.name for f in (cache / "esdf").iterdir()] == [f"{first.meta['key']}.npz"]
     t0 = time.perf_counter()
     second = E.mesh_esdf(m, lo, hi, 0.04)
     assert time.perf_counter() - t0 < 1.0
@@ -132,15 +131,24 @@ def test_cache_second_build_loads_from_disk(cache):
     assert E.mesh_cache_key(moved, lo, 0.04, shape) != E.mesh_cache_key(m, lo, 0.04, shape)
 
 
-def test_unreadable_cache_file_is_rebuilt(cache):
+@pytest.mark.parametrize("damage", ["foreign", "truncated"])
+def test_unreadable_cache_file_is_rebuilt_with_a_warning(cache, caplog, damage):
     cols = np.array([[1.0, 1.0, 0.3, -1.0, 3.0]])
     e = E.column_esdf(cols, (0, 0, 0), (2, 2, 2), 0.1)
     path = E.cache_path(e.meta["key"])
-    path.write_bytes(b"not a zip file")
-    again = E.column_esdf(cols, (0, 0, 0), (2, 2, 2), 0.1)
+    whole = path.read_bytes()
+    path.write_bytes(b"not a zip file" if damage == "foreign" else whole[: len(whole) // 2])
+    with caplog.at_level("WARNING", logger=E.__name__):
+        again = E.column_esdf(cols, (0, 0, 0), (2, 2, 2), 0.1)
     assert not again.meta["from_cache"]
     np.testing.assert_array_equal(again.values, e.values)
-    assert E.column_esdf(cols, (0, 0, 0), (2, 2, 2), 0.1).meta["from_cache"]
+    (record,) = caplog.records
+    assert record.getMessage().startswith(f"unreadable ESDF cache file {path} (")
+    assert record.getMessage().endswith("): building it again")
+    # The rebuilt field replaced the damaged file.
+    cached = E.column_esdf(cols, (0, 0, 0), (2, 2, 2), 0.1)
+    assert cached.meta["from_cache"]
+    np.testing.assert_array_equal(cached.values, e.values)
 
 
 def test_cache_dir_defaults_to_home(monkeypatch):

@@ -1,0 +1,35 @@
+# @package _global_
+# One policy for maps it has never seen: every parallel world flies a layout of its own,
+# drawn afresh at each episode around the thesis's density (100 columns in 20 x 20 m,
+# section 5.1, here 80 to 120 of radius 0.15 to 0.25 m), on a random track of 1 to 4
+# waypoints. Layout seeds come from the training stream, below the held-out range.
+defaults:
+  - override /sensor: lidar
+  - override /world: random_columns
+  - override /reset: start
+env:
+  n_agents: 4
+  start_jitter: 0.1
+world:
+  track: random
+  layouts: per_world
+  regenerate_every: 1
+  n_columns: [80, 120]
+  column_radius: [0.15, 0.25]
+  random_track:
+    n_waypoints: [1, 4]
+    segment_length: [4.0, 8.0]
+    max_turn: 60.0
+sensor:
+  n_sectors: 12          # 30 deg sectors: the thesis's 60 deg ones hide gaps between columns
+  sector_obs: point      # each sector's closest return as its x, y (where in the sector it lies)
+  n_neighbours: 3        # the three nearest others: a fixed size that larger swarms keep
+reward:
+  obstacle_avoidance:
+    variant: lidar       # eq. 4.8: closest LiDAR point of each sector
+    weight: -0.005
+  separation:
+    weight: -0.2
+train:
+  total_timesteps: 60000000
+  max_minutes: 60

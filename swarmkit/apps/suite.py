@@ -1,0 +1,136 @@
+"""``swarmkit eval run=<dir> | controller=<name> suite=<name or file>``: one policy, many cases.
+
+A suite is a YAML file (``conf/suite/<name>.yaml``, or any path) listing cases, each a
+set of overrides on top of the command's own. Every case flies the same seeded episodes
+whoever flies it, so a policy and the scripted controllers compare case by case. The
+command prints one table and writes one ``eval.json`` holding every case's metrics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from swarmkit.core.config import compose, conf_dir
+from swarmkit.core.errors import ConfigError
+from swarmkit.core.files import write_json
+
+
+def suite_file(name: str) -> Path:
+    """The suite called ``name`` in ``conf/suite``, or the YAML file at that path."""
+    path = Path(name).expanduser()
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ConfigError(f"suite={name}: no such file")
+        return path
+    shipped = conf_dir() / "suite" / f"{name}.yaml"
+    if not shipped.is_file():
+        known = sorted(p.stem for p in (conf_dir() / "suite").glob("*.yaml"))
+        raise ConfigError(f"suite={name}: unknown suite; one of {', '.join(known)} or a .yaml path")
+    return shipped
+
+
+def load_suite(name: str) -> tuple[int, list[str], dict[str, list[str]]]:
+    """The suite's episodes per case, the overrides of every case (its ``seed``) and its
+    cases (name -> overrides)."""
+    import yaml
+
+    path = suite_file(name)
+    try:
+        spec = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(
+            f"suite={name}: {path} is not valid YAML ({exc.__class__.__name__})"
+        ) from None
+    cases = spec.get("cases")
+    if not isinstance(cases, dict) or not cases:
+        raise ConfigError(f"suite={name}: {path} needs `cases: {{name: {{overrides: [...]}}}}`")
+    out = {}
+    for case, entry in cases.items():
+        over = (entry or {}).get("overrides", []) if isinstance(entry, dict) else None
+        if not isinstance(over, list) or not all(isinstance(o, str) for o in over):
+            raise ConfigError(
+                f"suite={name}: case {case!r} needs `overrides:` as a list of strings"
+            )
+        out[str(case)] = over
+    episodes = spec.get("episodes", 100)
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ConfigError(f"suite={name}: episodes={episodes!r}: expected an integer >= 1")
+    common = [f"seed={int(spec['seed'])}"] if "seed" in spec else []
+    return episodes, common, out
+
+
+def run_suite(args: list[str], run_dir: Path | None) -> int:
+    """Fly every case of the suite named in ``args`` and report them together."""
+    from swarmkit.apps.evaluate import describe_worlds, episodes_config, rollout, summarize
+    from swarmkit.apps.runs import actor, check_actor
+    from swarmkit.core.env import SwarmVecEnv, to_plain
+
+    name = [a for a in args if a.startswith("suite=")][-1].split("=", 1)[1]
+    rest = [a for a in args if not a.startswith(("suite=", "hydra."))]
+    episodes, common, cases = load_suite(name)
+    given = [a for a in rest if a.startswith("episodes=")]
+    if given:
+        episodes = int(given[-1].split("=", 1)[1])
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+    base = run_dir / "eval" if run_dir else Path("runs") / "eval"
+    out_dir = base / f"{stamp}_{Path(name).stem}"
+    # Compose every case before flying any, so a bad case fails in a second.
+    plains = {}
+    for case, over in cases.items():
+        try:
+            plains[case] = to_plain(compose([*rest, *common, *over]))
+        except ConfigError as exc:
+            raise ConfigError(f"suite case {case!r}: {exc}") from exc
+        check_actor(plains[case], "eval")
+    results: dict[str, Any] = {}
+    who = ""
+    for case, plain in plains.items():
+        env = SwarmVecEnv(episodes_config(plain, episodes))
+        act, who, extra = actor(plain, env, "eval")
+        metrics = summarize(rollout(env, act), env, log=True)
+        metrics.update(extra)
+        metrics["worlds"] = describe_worlds(env)
+        metrics["overrides"] = cases[case]
+        results[case] = metrics
+        p = metrics["success_rate"]
+        print(f"{case}: success {p:.2f} on {describe_worlds(env)}", flush=True)
+    report = {"suite": Path(name).stem, "flown_by": who, "cases": results}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "eval.json", report)
+    print_suite(report)
+    print(f"wrote {out_dir / 'eval.json'}")
+    return 0
+
+
+def standard_error(p: float, n: int) -> float:
+    """The binomial standard error of a success rate ``p`` over ``n`` episodes."""
+    return math.sqrt(max(p * (1.0 - p), 0.0) / n) if n else float("nan")
+
+
+def print_suite(report: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"suite {report['suite']}: {report['flown_by']}")
+    for col in ("case", "agents", "success", "time [s]", "distance [m]", "order", "ends"):
+        table.add_column(col, justify="left" if col in ("case", "ends") else "right")
+    for case, m in report["cases"].items():
+        n = m["n_episodes"]
+        p = m["success_rate"]
+        t = m["completion_time_s"]["mean"]
+        d = (m["inter_agent_distance_m"] or {}).get("mean")
+        o = m["order_mean"]
+        ends = ", ".join(f"{k} {v}" for k, v in m["end_reasons"].items() if v)
+        table.add_row(
+            case,
+            str(m["n_agents"]),
+            f"{p:.2f} ± {standard_error(p, n):.2f}",
+            "-" if t is None else f"{t:.1f}",
+            "-" if d is None else f"{d:.2f}",
+            "-" if o is None else f"{o:.2f}",
+            ends,
+        )
+    Console().print(table)

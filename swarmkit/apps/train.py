@@ -1,0 +1,433 @@
+"""``swarmkit train``: PPO over the swarm env, one policy shared by every agent.
+
+Read top to bottom: build the env, wrap it in observation/reward normalization, build
+PPO from the ``algo`` config, attach the callbacks (metrics, evaluation with the best
+checkpoint kept, periodic checkpoints, path plots, progress bar), learn, save.
+The run directory is Hydra's output folder: ``runs/train/<date_time>``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from swarmkit.core.errors import ConfigError, require
+from swarmkit.core.procedural import HELD_OUT_START
+from swarmkit.core.registry import make_params
+
+
+@dataclass
+class AlgoParams:
+    """The ``algo`` config group: PPO's settings (Stable-Baselines3 names)."""
+
+    name: str = "ppo"  # label of the settings
+    policy_net: list[int] = field(default_factory=lambda: [128, 128])  # actor hidden layers
+    value_net: list[int] = field(default_factory=lambda: [128, 128])  # critic hidden layers
+    activation: str = "relu"  # relu | tanh
+    n_steps: int = 64  # steps per env (agent) per rollout; rollout = n_steps * n_agents_total
+    batch_size: int = 4096  # minibatch size, samples
+    n_epochs: int = 5  # passes over each rollout
+    learning_rate: float = 3e-4  # initial learning rate
+    learning_rate_final: float | None = 3e-5  # linear decay to this value; null: constant
+    gamma: float = 0.98  # discount
+    gae_lambda: float = 0.95  # GAE lambda
+    clip_range: float = 0.2  # PPO clip epsilon (eq. 4.3)
+    ent_coef: float = 0.0  # entropy bonus
+    vf_coef: float = 0.5  # value loss weight
+    max_grad_norm: float = 0.5  # gradient clipping
+    target_kl: float | None = None  # stop an update's epochs early past this KL
+    log_std_init: float = -1.0  # initial log std of the Gaussian policy
+    normalize_obs: bool = True  # running mean/std normalization of observations
+    normalize_reward: bool = True  # running normalization of returns
+    device: str = "cpu"  # torch device
+
+    def __post_init__(self) -> None:
+        require(self.activation in ("relu", "tanh"), "activation", self.activation, "relu or tanh")
+        require(
+            all(n > 0 for n in self.policy_net),
+            "policy_net",
+            self.policy_net,
+            "positive layer sizes",
+        )
+        require(
+            all(n > 0 for n in self.value_net), "value_net", self.value_net, "positive layer sizes"
+        )
+        require(self.n_steps >= 1, "n_steps", self.n_steps, "must be at least 1")
+        require(self.batch_size >= 2, "batch_size", self.batch_size, "must be at least 2")
+        require(self.n_epochs >= 1, "n_epochs", self.n_epochs, "must be at least 1")
+        require(self.learning_rate > 0, "learning_rate", self.learning_rate, "must be positive")
+        require(0 < self.gamma <= 1, "gamma", self.gamma, "must lie in (0, 1]")
+        require(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "must lie in [0, 1]")
+
+
+@dataclass
+class CurriculumParams:
+    """``train.curriculum``: a world generator parameter that moves on as training succeeds."""
+
+    # A field the world draws its layouts with (n_columns, column_radius, clearance of
+    # random_columns; n_trees, trunk_radius ... of forest) or random_track.<field>.
+    param: str
+    # The parameter's value at each stage, in its own unit: one value or [low, high].
+    stages: list[Any]
+    promote_at: float = 0.8  # -, success rate over the window that moves to the next stage
+    window: int = 200  # count, the last finished training episodes (worlds) it is taken over
+
+    def __post_init__(self) -> None:
+        require(len(self.stages) >= 1, "stages", self.stages, "needs at least one stage")
+        require(
+            0.0 <= self.promote_at <= 1.0,
+            "promote_at",
+            self.promote_at,
+            "a success rate in [0, 1]",
+        )
+        require(self.window >= 1, "window", self.window, "at least 1 episode")
+
+
+@dataclass
+class TrainParams:
+    """The ``train`` config group: budget and what a run writes."""
+
+    total_timesteps: int = 20_000_000  # agent-steps of experience
+    eval_every: int = 1_000_000  # agent-steps between evaluations (0: never)
+    eval_episodes: int = 32  # seeded episodes per evaluation
+    checkpoint_every: int = 2_000_000  # agent-steps between checkpoints (0: never)
+    plot_every: int = 1  # path plot at every n-th evaluation (0: never)
+    threads: int = 2  # torch and Numba threads for this job
+    progress: bool = True  # show a progress bar
+    record_every: int = 50  # policy updates between recorded evaluation flights (0: never)
+    stop_success: float | None = None  # stop once an evaluation reaches this success (null: never)
+    max_minutes: float | None = None  # stop after this much wall-clock time (null: never)
+    select_top: int = 3  # best evaluations whose models are flown again at the end (0: none)
+    select_episodes: int = 100  # episodes each of them (and the final model) flies then
+    # The collision margin at the end of its span (null: env.collision_margin throughout),
+    # m; it moves linearly from env.collision_margin over the span's fractions of
+    # total_timesteps. Evaluations and the selection fly at this final margin.
+    collision_margin_final: float | None = None
+    collision_margin_span: list[float] = field(default_factory=lambda: [0.0, 1.0])
+    # Moves a world generator parameter through stages as the training success rises
+    # (null: the configured world throughout); evaluations fly the configured world.
+    curriculum: CurriculumParams | None = None
+
+    def __post_init__(self) -> None:
+        require(
+            self.total_timesteps >= 1, "total_timesteps", self.total_timesteps, "must be at least 1"
+        )
+        require(self.eval_episodes >= 1, "eval_episodes", self.eval_episodes, "must be at least 1")
+        require(self.threads >= 1, "threads", self.threads, "must be at least 1")
+        require(self.select_top >= 0, "select_top", self.select_top, "must be 0 (off) or more")
+        require(
+            1 <= self.select_episodes <= 4096,
+            "select_episodes",
+            self.select_episodes,
+            "an integer from 1 to 4096",
+        )
+        require(
+            self.stop_success is None or 0.0 <= self.stop_success <= 1.0,
+            "stop_success",
+            self.stop_success,
+            "a success rate in [0, 1] or null",
+        )
+        require(
+            self.stop_success is None or self.eval_every > 0,
+            "stop_success",
+            self.stop_success,
+            "needs evaluations: train.eval_every > 0",
+        )
+        require(
+            self.max_minutes is None or self.max_minutes > 0,
+            "max_minutes",
+            self.max_minutes,
+            "a positive number of minutes or null",
+        )
+        require(
+            self.collision_margin_final is None or self.collision_margin_final >= 0,
+            "collision_margin_final",
+            self.collision_margin_final,
+            "a margin >= 0 (m) or null (keep env.collision_margin)",
+        )
+        span = list(self.collision_margin_span)
+        require(
+            len(span) == 2 and 0.0 <= span[0] <= span[1] <= 1.0,
+            "collision_margin_span",
+            span,
+            "[begin, end]: fractions of total_timesteps with 0 <= begin <= end <= 1",
+        )
+
+
+def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
+    import torch.nn as nn
+
+    rollout = algo.n_steps * n_envs
+    if algo.batch_size > rollout:
+        raise ConfigError(
+            f"algo.batch_size={algo.batch_size}: larger than the rollout of n_steps x agents "
+            f"= {algo.n_steps} x {n_envs} = {rollout}; lower it or raise algo.n_steps"
+        )
+    lr0, lr1 = algo.learning_rate, algo.learning_rate_final
+    learning_rate = lr0 if lr1 is None else (lambda remaining: lr1 + (lr0 - lr1) * remaining)
+    return dict(
+        n_steps=algo.n_steps,
+        batch_size=algo.batch_size,
+        n_epochs=algo.n_epochs,
+        learning_rate=learning_rate,
+        gamma=algo.gamma,
+        gae_lambda=algo.gae_lambda,
+        clip_range=algo.clip_range,
+        ent_coef=algo.ent_coef,
+        vf_coef=algo.vf_coef,
+        max_grad_norm=algo.max_grad_norm,
+        target_kl=algo.target_kl,
+        device=algo.device,
+        policy_kwargs=dict(
+            net_arch=dict(pi=list(algo.policy_net), vf=list(algo.value_net)),
+            activation_fn=nn.ReLU if algo.activation == "relu" else nn.Tanh,
+            log_std_init=algo.log_std_init,
+        ),
+    )
+
+
+def with_margin(plain: dict[str, Any], margin: float) -> dict[str, Any]:
+    """``plain`` with ``env.collision_margin`` set to ``margin``."""
+    return {**plain, "env": {**plain.get("env", {}), "collision_margin": margin}}
+
+
+def set_threads(n: int) -> None:
+    """Limit torch and Numba to ``n`` threads so parallel jobs do not oversubscribe."""
+    import numba
+    import torch
+
+    torch.set_num_threads(n)
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+
+
+def refuse_held_out(plain: dict) -> None:
+    """Training never sees the layouts and tracks reserved for evaluation."""
+    seed = (plain.get("world") or {}).get("layout_seed")
+    if seed is not None and int(seed) >= HELD_OUT_START:
+        raise ConfigError(
+            f"world.layout_seed={seed}: seeds from {HELD_OUT_START} on are held out for "
+            f"evaluation; train with world.layout_seed=null (the training stream) or a seed "
+            f"below {HELD_OUT_START}"
+        )
+
+
+def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
+    """Train PPO as ``cfg`` says, writing everything into ``run_dir``; returns the final model."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from swarmkit.apps.callbacks import (
+        Checkpoints,
+        Curriculum,
+        Evaluator,
+        MarginSchedule,
+        ProgressBar,
+        SwarmMetrics,
+        WallClockLimit,
+    )
+    from swarmkit.apps.evaluate import episodes_config
+    from swarmkit.apps.runs import (
+        latest_checkpoint,
+        load_model,
+        load_stats,
+        save_model,
+        save_stats,
+    )
+    from swarmkit.apps.selection import EVAL_SEED_OFFSET, restore_best
+    from swarmkit.core.env import SwarmVecEnv, to_plain
+
+    plain = to_plain(cfg)
+    algo: AlgoParams = make_params(AlgoParams, plain.get("algo", {}), "algo")
+    tp: TrainParams = make_params(TrainParams, plain.get("train", {}), "train")
+    refuse_held_out(plain)
+    set_threads(tp.threads)
+
+    start_margin = float(plain.get("env", {}).get("collision_margin", 0))
+    final_margin = start_margin if tp.collision_margin_final is None else tp.collision_margin_final
+    # The env checks its world and starts at the widest margin it will fly; evaluations
+    # and the selection fly at the final one.
+    env = SwarmVecEnv(with_margin(plain, max(start_margin, final_margin)))
+    plain = with_margin(plain, final_margin)
+    venv = VecNormalize(
+        env, norm_obs=algo.normalize_obs, norm_reward=algo.normalize_reward, gamma=algo.gamma
+    )
+    kwargs = _ppo_kwargs(algo, env.num_envs)
+    done_steps = 0
+    restore_best(run_dir)
+    if resume:
+        found = latest_checkpoint(run_dir)
+        if found is None:
+            raise ConfigError(
+                f"resume={run_dir}: no checkpoints/model_<steps>_steps.zip to resume from"
+            )
+        model_path, stats_path = found
+        where = f"resume={run_dir}"
+        if stats_path is not None:
+            venv = load_stats(stats_path, env, where)
+        model = load_model(
+            model_path,
+            where,
+            env=venv,
+            device=algo.device,
+            custom_objects={"learning_rate": kwargs["learning_rate"]},
+        )
+        done_steps = model.num_timesteps
+        print(f"resuming {run_dir} from {model_path.name} at {done_steps} steps")
+    else:
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            seed=int(plain.get("seed", 0)),
+            verbose=0,
+            tensorboard_log=str(run_dir / "tb"),
+            **kwargs,
+        )
+
+    eval_cfg = episodes_config(plain, tp.eval_episodes, EVAL_SEED_OFFSET)
+    callbacks: list[Any] = [SwarmMetrics()]
+    if tp.curriculum is not None:
+        # Only the training env moves through the stages; the evaluation, selection and
+        # recording envs are built from the config and fly the configured world.
+        curriculum = Curriculum(tp.curriculum, env, run_dir, done_steps)
+        callbacks.append(curriculum)
+        if resume:
+            print(f"curriculum: {curriculum.describe()}")
+    if start_margin != final_margin:
+        callbacks.append(
+            MarginSchedule(start_margin, final_margin, tp.collision_margin_span, tp.total_timesteps)
+        )
+    if tp.eval_every > 0:
+        callbacks.append(
+            Evaluator(
+                SwarmVecEnv(eval_cfg),
+                run_dir,
+                tp.eval_every,
+                tp.plot_every,
+                stop_success=tp.stop_success,
+                keep_top=tp.select_top,
+            )
+        )
+    if tp.max_minutes is not None:
+        callbacks.append(WallClockLimit(tp.max_minutes))
+    if tp.record_every > 0:
+        from swarmkit.apps.recording import RecordingCallback, recording_config
+
+        callbacks.append(
+            RecordingCallback(SwarmVecEnv(recording_config(eval_cfg)), run_dir, tp.record_every)
+        )
+    if tp.checkpoint_every > 0:
+        callbacks.append(
+            Checkpoints(run_dir / "checkpoints", max(tp.checkpoint_every // env.num_envs, 1))
+        )
+    if tp.progress:
+        callbacks.append(ProgressBar(tp.total_timesteps))
+    remaining = tp.total_timesteps - done_steps
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=CallbackList(callbacks),
+            tb_log_name="ppo",
+            reset_num_timesteps=not resume,
+        )
+    final = run_dir / "final"
+    final.mkdir(parents=True, exist_ok=True)
+    # The statistics first: a model.zip beside older statistics would fly them.
+    save_stats(venv, final / "vecnormalize.pkl")
+    save_model(model, final / "model.zip")
+    if tp.eval_every > 0 and tp.select_top > 0:
+        from swarmkit.apps.selection import select
+
+        select(run_dir, plain, tp.select_episodes, final)
+    return final / "model.zip"
+
+
+# -- the command -------------------------------------------------------------------
+
+
+def train_command(args: list[str]) -> int:
+    """``swarmkit train [+experiment=NAME] [overrides]`` and ``swarmkit train resume=<run dir>``."""
+    import time
+
+    from swarmkit.apps.cli import run_hydra_app
+    from swarmkit.apps.overrides import Rule, refuse_algo_changes, refuse_unhonoured
+    from swarmkit.apps.runs import expand_run, run_overrides
+
+    typed = [a for a in args if not a.startswith("resume=")]
+    resuming = len(typed) < len(args)
+    refuse_unhonoured(
+        "train",
+        typed,
+        [Rule("hydra.run.dir", "a resumed run goes on in its own directory")] if resuming else [],
+    )
+    run_dir, args = expand_run(args, "resume")
+    if run_dir is not None:
+        check_free(run_dir)
+        refuse_algo_changes(
+            run_overrides(run_dir, "resume"), [a for a in typed if not a.startswith("-")], run_dir
+        )
+        stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+        # Continue in the run's folder; Hydra's record of the first launch stays as it was.
+        args += [f"hydra.run.dir={run_dir}", f"hydra.output_subdir=.hydra-resume-{stamp}"]
+    else:
+        given = [a.split("=", 1)[1] for a in typed if a.startswith("hydra.run.dir=")]
+        if given and "$" not in given[-1]:
+            # Checked before Hydra writes its record of this launch into the folder.
+            check_free(Path(given[-1]).expanduser().resolve())
+    return run_hydra_app("train", _train_task, args)
+
+
+LOCK = "train.lock"  # in a run directory while a training writes to it; holds its pid
+
+
+def _in_use(run_dir: Path, pid: int | None) -> ConfigError:
+    by = f"the training of pid {pid}" if pid else "another training"
+    return ConfigError(
+        f"run directory {run_dir} is in use by {by} ({LOCK}); wait for it to end or stop it"
+    )
+
+
+def check_free(run_dir: Path) -> None:
+    """Refuse a run directory that a live training holds."""
+    from swarmkit.core.files import LockHeld, check_unlocked
+
+    try:
+        check_unlocked(run_dir / LOCK)
+    except LockHeld as exc:
+        raise _in_use(run_dir, exc.pid) from None
+
+
+def _train_task(cfg: Any) -> None:
+    import shutil
+
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    from swarmkit.core.files import LockHeld, pid_lock, write_text
+
+    hydra_cfg = HydraConfig.get()
+    run_dir = Path(hydra_cfg.runtime.output_dir)
+    try:
+        with pid_lock(run_dir / LOCK):
+            resolved = run_dir / "config.yaml"
+            if not resolved.exists():
+                # Hydra's .hydra/config.yaml keeps interpolations (an experiment's
+                # per-track settings); this is what the run trained with, written once
+                # by its first launch.
+                write_text(resolved, OmegaConf.to_yaml(cfg, resolve=True))
+            final = train(cfg, run_dir, resume=cfg.get("resume") is not None)
+    except LockHeld as exc:
+        # Another training took the folder after the check before Hydra started: this
+        # launch's record goes, the other's files stay.
+        subdir = hydra_cfg.output_subdir
+        if subdir and str(subdir).startswith(".hydra-resume-"):
+            shutil.rmtree(run_dir / str(subdir), ignore_errors=True)
+        raise _in_use(run_dir, exc.pid) from None
+    best = run_dir / "best" / "model.zip"
+    print(f"run directory: {run_dir}")
+    print(f"  final model: {final}")
+    if best.exists():
+        print(f"  best model:  {best} ({(run_dir / 'best' / 'metrics.json').name} beside it)")
+    print(f"  tensorboard: tensorboard --logdir {run_dir / 'tb'}")
+    print(f"evaluate with: swarmkit eval run={run_dir}")

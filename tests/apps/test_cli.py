@@ -1,0 +1,83 @@
+"""The ``swarmkit`` console script: dispatch, plugin listing and bad-input handling."""
+
+from __future__ import annotations
+
+from tests.cli import swarmkit
+
+
+def test_help_lists_subcommands():
+    out = swarmkit("--help")
+    assert out.returncode == 0
+    assert "plugins" in out.stdout and "config" in out.stdout
+
+
+def test_every_subcommand_answers_help():
+    # Hydra's own help for the commands it parses, a usage line for the others.
+    assert "Configuration groups" in swarmkit("train", "--help").stdout
+    for name, usage in [
+        ("view", "usage: swarmkit view <file.rrd> [--web] [--bind ADDR]"),
+        ("plugins", "usage: swarmkit plugins"),
+        ("config", "usage: swarmkit config [overrides ...]"),
+        ("bench", "usage: swarmkit bench [--quick] [out=bench.json] [overrides ...]"),
+    ]:
+        out = swarmkit(name, "--help")
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.splitlines()[0] == usage
+
+
+def test_plugins_lists_every_kind_with_its_package():
+    out = swarmkit("plugins")
+    assert out.returncode == 0, out.stderr
+    rows = [line.split() for line in out.stdout.splitlines()[1:]]
+    listed = {(r[0], r[1]): r[2] for r in rows}
+    assert listed[("dynamics", "quadrotor")] == "swarmkit"
+    assert ("sensor", "lidar") in listed
+    assert ("world", "random_columns") in listed
+    assert ("reward", "separation") in listed
+
+
+def test_config_composes_experiment_overrides():
+    out = swarmkit("config", "+experiment=lidar", "world.seed=3")
+    assert out.returncode == 0, out.stderr
+    assert "name: lidar" in out.stdout
+    assert "seed: 3" in out.stdout
+
+
+def test_unknown_command_exits_2():
+    out = swarmkit("fly")
+    assert out.returncode == 2
+    assert "unknown command 'fly'" in out.stderr
+
+
+def test_bad_override_is_one_line_and_exit_2():
+    out = swarmkit("config", "sensor=sonar")
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert "sonar" in lines[0] and "lidar" in lines[0]
+    assert "Traceback" not in out.stderr
+
+
+def test_full_error_shows_traceback():
+    out = swarmkit("config", "sensor=sonar", env={"HYDRA_FULL_ERROR": "1"})
+    assert out.returncode == 2
+    assert "Traceback" in out.stderr
+
+
+def test_a_damaged_experiment_file_is_one_line(tmp_path):
+    experiments = tmp_path / "conf" / "experiment"
+    experiments.mkdir(parents=True)
+    (experiments / "cut.yaml").write_text("# @package _global_\nenv: {n_agents: [1, 2\n")
+    (experiments / "empty.yaml").write_text("")
+    searchpath = f"hydra.searchpath=[file://{tmp_path / 'conf'}]"
+    out = swarmkit("config", searchpath, "+experiment=cut")
+    assert out.returncode == 2
+    (line,) = out.stderr.strip().splitlines()
+    assert line.startswith("error: invalid YAML: while parsing a flow sequence in ")
+    assert f'"{experiments / "cut.yaml"}", line 2' in line
+    out = swarmkit("config", searchpath, "+experiment=empty")
+    assert out.returncode == 2
+    assert out.stderr == (
+        "error: +experiment=empty: the experiment file is empty or does not start with "
+        "`# @package _global_`, so none of its settings would apply\n"
+    )

@@ -1,0 +1,70 @@
+"""The held-out suite: every case flown on the same seeded episodes, one report."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+from swarmkit.apps.suite import load_suite, standard_error
+from tests.cli import swarmkit
+
+LIDAR = ["sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
+
+
+def test_the_shipped_suite_lists_every_held_out_case():
+    episodes, common, cases = load_suite("heldout")
+    assert episodes == 100 and common == ["seed=0"]
+    assert len(cases) == 1 + 4 + 10 + 2 + 1
+    assert "world.layout_seed=1000000000" in cases["columns"]
+    assert "env.n_agents=16" in cases["columns_16_agents"]
+    assert "world.track=7" in cases["forest_track_7"]
+    assert "world=mesh" in cases["mesh_forest"]
+
+
+def test_standard_error_of_a_success_rate():
+    assert standard_error(0.9, 100) == pytest.approx(0.03)
+    assert standard_error(1.0, 100) == 0.0
+
+
+def test_a_suite_flies_every_case_on_the_same_episodes(tmp_path):
+    suite = tmp_path / "two.yaml"
+    held = ["world.layouts=per_world", "world.track=random", "world.layout_seed=1000000000"]
+    suite.write_text(
+        yaml.safe_dump(
+            {
+                "episodes": 3,
+                "seed": 0,
+                "cases": {
+                    "columns": {"overrides": ["world=random_columns", *held]},
+                    "line": {"overrides": ["world=empty", "world.track=line"]},
+                },
+            }
+        )
+    )
+    runs = []
+    for _ in range(2):
+        out = swarmkit(
+            "eval", "controller=waypoint", *LIDAR, f"suite={suite}", "env.max_steps=200",
+            cwd=tmp_path,
+        )  # fmt: skip
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert "columns" in out.stdout and "line" in out.stdout
+        runs.append(sorted(tmp_path.glob("runs/eval/*_two/eval.json"))[-1])
+    a, b = (json.loads(p.read_text()) for p in runs)
+    assert a["flown_by"] == "controller waypoint" and set(a["cases"]) == {"columns", "line"}
+    cols = a["cases"]["columns"]
+    assert cols["n_episodes"] == 3
+    assert [e["layout_seed"] for e in cols["episodes"]] == [10**9, 10**9 + 1, 10**9 + 2]
+    assert a["cases"]["line"]["episodes"][0]["track"] == "line"
+    # The same seeded episodes both times: the same tracks and the same outcomes.
+    assert a["cases"]["columns"]["episodes"] == b["cases"]["columns"]["episodes"]
+
+
+def test_a_bad_suite_is_one_line_and_exit_2(tmp_path):
+    out = swarmkit("eval", "controller=waypoint", "suite=nonesuch", cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "error: suite=nonesuch: unknown suite; one of heldout or a .yaml path"
+    ]
