@@ -198,7 +198,9 @@ def load_mesh(path: str | os.PathLike, where: str = "path") -> trimesh.Trimesh:
             f"allowed: {' '.join(MESH_EXTENSIONS)}"
         )
     try:
-        mesh = trimesh.load(p, force="mesh", process=True)
+        # Unprocessed first: trimesh's processing drops non-finite vertices and their
+        # faces without a word, which would hide a damaged file behind a smaller mesh.
+        mesh = trimesh.load(p, force="mesh", process=False)
     except Exception as exc:
         raise ConfigError(
             f"{where}={str(path)!r}: cannot read the mesh file (corrupt or not {ext}): {exc}"
@@ -207,8 +209,13 @@ def load_mesh(path: str | os.PathLike, where: str = "path") -> trimesh.Trimesh:
         raise ConfigError(
             f"{where}={str(path)!r}: the file holds no triangles (empty or corrupt {ext} file)"
         )
-    if not np.all(np.isfinite(mesh.vertices)):
-        raise ConfigError(f"{where}={str(path)!r}: the mesh has non-finite vertex coordinates")
+    bad = ~np.isfinite(mesh.vertices).all(axis=1)
+    if bad.any():
+        raise ConfigError(
+            f"{where}={str(path)!r}: the mesh has non-finite vertex coordinates "
+            f"({int(bad.sum())} of {len(bad)} vertices, the first at index {int(bad.argmax())})"
+        )
+    mesh.process()  # merge duplicate vertices, as trimesh does on a processed load
     return mesh
 
 

@@ -131,8 +131,8 @@ def test_checkpoint_pool_is_fixed_and_per_world_buffers_grow():
     # Per world: 8 worlds x 1 waypoint x 8 checkpoints x 4 agents.
     assert world_growing["reset.state"] == 8 * 8 * 4 * 23 * 8
     assert world_growing["reset.wp_index"] == 8 * 8 * 4 * 4
-    buffers = {"reset.state", "reset.wp_index", "reset.layout_seed", "reset.count"}
-    buffers |= {"reset.next_slot"}
+    # Shared layouts keep no layout seed per checkpoint: one map, nothing to remember.
+    buffers = {"reset.state", "reset.wp_index", "reset.count", "reset.next_slot"}
     assert buffers <= set(world_growing) and not buffers & set(pool_growing)
     assert buffers <= set(pool_fixed) and not buffers & set(world_fixed)
     assert set(world_growing) - set(pool_growing) == buffers

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 from tests.cli import swarmkit
 
 
@@ -40,7 +42,9 @@ def test_config_composes_experiment_overrides():
     out = swarmkit("config", "+experiment=lidar", "world.seed=3")
     assert out.returncode == 0, out.stderr
     assert "name: lidar" in out.stdout
-    assert "seed: 3" in out.stdout
+    # The world block's seed line, whole: "seed: 30" must not pass for it.
+    world = out.stdout.split("\nworld:\n", 1)[1]
+    assert re.search(r"^  seed: 3$", world, flags=re.MULTILINE), world
 
 
 def test_unknown_command_exits_2():

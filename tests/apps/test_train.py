@@ -168,7 +168,12 @@ def test_eval_of_the_run_writes_eval_json(run_dir):
     report = json.loads(next(run_dir.glob("eval/*/eval.json")).read_text())
     assert report["n_episodes"] == 6 and len(report["episodes"]) == 6
     assert sum(report["end_reasons"].values()) == 6
-    assert 0.0 <= report["success_rate"] <= 1.0
+    # The rate is the share of episodes that ended in success, and the per-episode log
+    # and the end-reason counts tell the same story.
+    reasons = [e["end_reason"] for e in report["episodes"]]
+    assert report["success_rate"] == reasons.count("success") / 6
+    counted = {r: n for r, n in report["end_reasons"].items() if n}
+    assert counted == {r: reasons.count(r) for r in set(reasons)}
     assert report["n_agents"] == 2
 
 

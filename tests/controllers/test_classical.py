@@ -29,14 +29,19 @@ def test_runs_on_every_world_and_sensor(name, case, mesh_world_overrides):
     env = swarmkit.make_env([*overrides, "env.n_worlds=2", "env.n_agents=3"])
     controller = CONTROLLERS.build(name, {}, "controller", env=env)
     obs = env.reset()
-    start = env.positions.copy()
+    first = env.worlds.wp_position[:, 0][:, None, :]  # (worlds, 1, 3)
+    before = np.linalg.norm(env.positions - first, axis=-1)
     for _ in range(100):
         action = controller.act(obs)
         assert action.shape == (6, env.dynamics.action_dim)
         assert np.isfinite(action).all() and np.abs(action).max() <= 1.0
-        obs, _, _, _ = env.step(action)
+        obs, _, dones, _ = env.step(action)
+        assert not dones.any()  # nobody collides or leaves in the first 2 s
     assert np.isfinite(env.state).all()
-    assert np.linalg.norm(env.positions - start, axis=-1).max() > 0.5  # it flies
+    # In 2 s every agent closes on the first waypoint by more than 1 m (1.2 to 1.7 m
+    # measured for both controllers on columns and forest).
+    after = np.linalg.norm(env.positions - first, axis=-1)
+    assert (before - after).min() > 1.0, before - after
 
 
 @pytest.mark.parametrize("name", ["boids", "pacnav"])

@@ -45,6 +45,9 @@ def test_gymnasium_seeding_is_reproducible():
     oa, _ = a.reset(seed=3)
     ob, _ = b.reset(seed=3)
     np.testing.assert_array_equal(oa, ob)
+    # The seed reaches the start jitter: another seed starts the agents elsewhere.
+    oc, _ = b.reset(seed=4)
+    assert np.abs(oc - oa).max() > 1e-3
 
 
 def test_pettingzoo_parallel_api():

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 import swarmkit
 from swarmkit.core.errors import ConfigError
@@ -39,7 +40,32 @@ def test_reward_terms_are_a_named_mapping():
 def test_every_experiment_composes(path):
     assert path.read_text().startswith("# @package _global_")
     cfg = swarmkit.compose([f"+experiment={path.stem}"])
-    assert cfg.env.n_agents >= 1
+    own = OmegaConf.load(path)
+    # Every group the file picks is the one composed ...
+    for entry in own.get("defaults", []):
+        if isinstance(entry, str):
+            continue
+        for key, choice in entry.items():
+            group = key.removeprefix("override /")
+            assert cfg[group].name == choice, (group, choice)
+    # ... and every plain value it sets is the composed value, not a default's.
+    checked = 0
+    for dotted, value in _leaves(OmegaConf.to_container(own, resolve=False)):
+        if dotted.startswith(("defaults", "per_track")) or (
+            isinstance(value, str) and "${" in value
+        ):
+            continue
+        assert OmegaConf.select(cfg, dotted) == value, dotted
+        checked += 1
+    assert checked >= 1
+
+
+def _leaves(tree, prefix=""):
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield from _leaves(value, f"{prefix}{key}.")
+    else:
+        yield prefix[:-1], tree
 
 
 def test_bad_override_is_one_clear_error():

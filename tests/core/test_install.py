@@ -7,6 +7,7 @@ itself from the freshly built wheel.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -133,3 +134,34 @@ def test_third_party_plugins_are_used_by_name(installed, tmp_path):
         " np.allclose(fused, -np.abs(z - 2.5), rtol=0, atol=1e-12))\n"
     )
     assert _sh(installed, "-c", code, cwd=tmp_path).split() == ["True", "True", "True", "True"]
+
+
+@pytest.mark.parametrize("index", [None, "https://download.pytorch.org/whl/cpu"])
+def test_run_script_installs_pinned_torch_from_the_named_index(tmp_path, index):
+    """`./run` pins torch and hands SWARMKIT_TORCH_INDEX to that one install only.
+
+    The venv's python is a stand-in that logs the arguments it gets, so the script's
+    install steps are seen without installing anything.
+    """
+    venv_dir = tmp_path / "venv"
+    (venv_dir / "bin").mkdir(parents=True)
+    log = tmp_path / "calls.log"
+    for tool in ("python", "swarmkit"):
+        stub = venv_dir / "bin" / tool
+        stub.write_text(f'#!/bin/sh\necho "{tool} $*" >> "{log}"\n')
+        stub.chmod(0o755)
+    env = {k: v for k, v in os.environ.items() if k != "SWARMKIT_TORCH_INDEX"}
+    env["SWARMKIT_VENV"] = str(venv_dir)
+    if index:
+        env["SWARMKIT_TORCH_INDEX"] = index
+    out = subprocess.run(
+        [ROOT / "run", "swarmkit", "--help"], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    calls = log.read_text().splitlines()
+    torch_calls = [c for c in calls if "torch==" in c]
+    flag = f" --index-url {index} " if index else " "
+    assert torch_calls == [f"python -m pip install --quiet{flag}torch==2.13.0"], calls
+    project = [c for c in calls if "-e .[test]" in c]
+    assert len(project) == 1 and "--index-url" not in project[0]
+    assert calls[-1] == "swarmkit --help"

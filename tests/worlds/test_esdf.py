@@ -233,6 +233,15 @@ def test_load_mesh_errors_name_the_file(tmp_path):
     )
     with pytest.raises(ConfigError, match="bad.ply.*cannot read"):
         E.load_mesh(tmp_path / "bad.ply")
+    # Vertices but no faces: a point cloud is no obstacle.
+    (tmp_path / "points.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    with pytest.raises(ConfigError, match="points.obj.*no triangles"):
+        E.load_mesh(tmp_path / "points.obj")
+    # A NaN coordinate in an otherwise closed tetrahedron.
+    tet = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 nan\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n"
+    (tmp_path / "nan.obj").write_text(tet)
+    with pytest.raises(ConfigError, match="nan.obj'?: the mesh has non-finite vertex"):
+        E.load_mesh(tmp_path / "nan.obj")
 
 
 def test_open_mesh_is_repaired_or_refused():

@@ -1,0 +1,34 @@
+# @package _global_
+# One policy for forests it has never seen: 3 agents, every parallel world a forest of
+# its own drawn afresh at each episode around the PACNav replica's density (104 trunks of
+# 0.25 m in 50 x 50 m, thesis section 5.2; here 90 to 120 of 0.2 to 0.3 m), on a random
+# track with a waypoint about every 5 m. Layout seeds come from the training stream,
+# below the held-out range; the replica itself (seed 0) is never drawn.
+defaults:
+  - override /sensor: lidar
+  - override /world: forest
+  - override /reset: start
+env:
+  n_agents: 3
+  start_jitter: 0.1
+world:
+  track: random
+  layouts: per_world
+  regenerate_every: 1
+  n_trees: [90, 120]
+  trunk_radius: [0.2, 0.3]
+  random_track:
+    n_waypoints: [2, 8]
+    segment_length: [4.0, 6.0]
+    max_turn: 60.0
+sensor:
+  n_sectors: 12
+  sector_obs: point
+  n_neighbours: 2        # both others: the forest swarm is three
+reward:
+  obstacle_avoidance:
+    variant: lidar
+    weight: -0.005
+train:
+  total_timesteps: 60000000
+  max_minutes: 60
