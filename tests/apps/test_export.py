@@ -224,7 +224,7 @@ def _metrics(run_dir: Path, plain_extra: dict, episodes: int) -> dict:
     plain["env"]["collision_margin"] = 0.0
     env = SwarmVecEnv(plain)
     act, _, _ = actor(plain, env, "eval")
-    return summarize(rollout(env, act), env)
+    return summarize(rollout(env, act), env, log=True)
 
 
 def test_100_episodes_end_alike_with_sb3_and_with_the_file(run_dir, exported):
@@ -271,7 +271,9 @@ def test_the_file_alone_flies_its_own_world_as_sb3_does(run_dir, exported, tmp_p
     ort = _eval_json(tmp_path)
     assert ort["track"]["name"] == "line" and ort["n_agents"] == 2 and ort["policy"] == "onnx"
     sb3 = _metrics(run_dir, {}, 20)
-    assert sb3["episodes"] == ort["episodes"] == 20
+    assert sb3["n_episodes"] == ort["n_episodes"] == 20
+    ends = [[e["end_reason"] for e in m["episodes"]] for m in (sb3, ort)]
+    assert ends[0] == ends[1]
     assert (ort["success_rate"], ort["end_reasons"]) == (sb3["success_rate"], sb3["end_reasons"])
     assert ort["track_fraction"] == pytest.approx(sb3["track_fraction"], abs=1e-4)
 
