@@ -517,7 +517,7 @@ def test_a_policy_of_four_that_sees_three_neighbours_flies_a_swarm_of_eight(tmp_
         "sensor.n_neighbours=null", "episodes=2", cwd=tmp_path,
     )  # fmt: skip
     assert refused.returncode == 2
-    assert "the policy observes 30 values but this env gives 42" in refused.stderr
+    assert "observes 30 values but this env gives 42 (expected 30, got 42)" in refused.stderr
 
 
 def test_a_new_training_into_a_folder_in_use_is_refused_before_hydra_writes(tmp_path):

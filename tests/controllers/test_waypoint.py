@@ -47,10 +47,12 @@ def test_swarm_passes_every_waypoint_in_95_of_100_episodes(track):
 
 def test_hovers_in_place_when_the_waypoint_is_its_own_position():
     env = swarmkit.make_env([*EMPTY, "world.track=line", "env.n_worlds=1", "env.n_agents=1"])
-    controller = CONTROLLERS.build("waypoint", {"lead_distance": 0.0}, "controller", env=env)
+    # One agent aims at the waypoint's centre: no formation offset to lay into its disk.
+    controller = CONTROLLERS.build(
+        "waypoint", {"lead_distance": 0.0, "offset_fraction": 0.0}, "controller", env=env
+    )
     start = env.state[0, 0, 0:3].copy()
     env.wp_position[:] = start  # the waypoint is where the agent already is
-    controller.aim_offset[:] = 0.0
     action = controller.act()
     np.testing.assert_allclose(action[0], env.dynamics.hover_action(), atol=1e-6)
     flat = env.state.reshape(1, -1)
@@ -77,8 +79,7 @@ def test_flying_into_a_column_ends_as_an_obstacle_collision_at_the_right_step():
     toward = np.array([cx, cy, start[2]]) - start
     toward /= np.linalg.norm(toward)
     env.wp_position[:, 0] = np.array([cx, cy, start[2]]) + 3.0 * toward  # behind the column
-    controller = CONTROLLERS.build("waypoint", {}, "controller", env=env)
-    controller.aim_offset[:] = 0.0
+    controller = CONTROLLERS.build("waypoint", {"offset_fraction": 0.0}, "controller", env=env)
     obs = env.reset()
     r = env.params.agent_radius
     for step in range(1, 2000):  # noqa: B007 (the last step is checked below)

@@ -145,14 +145,10 @@ def world_params(tmp_path):
     box.apply_translation((3, 0, 1))
     path = tmp_path / "box.obj"
     box.export(path)
+    track = {"waypoints": [{"position": [5, 0, 1]}], "starts": [[0.5, -1, 1], [0.5, 1, 1]]}
     return {
-        "mesh": {
-            "path": str(path),
-            "padding": 3.0,
-            "tracks": {
-                "a": {"waypoints": [{"position": [5, 0, 1]}], "starts": [[0.5, -1, 1], [0.5, 1, 1]]}
-            },
-        }
+        "mesh": {"path": str(path), "padding": 3.0, "tracks": {"a": track}},
+        "mesh_bank": {"paths": [str(path)], "padding": 3.0, "track": "own", "tracks": {"box": track}},
     }
 
 
@@ -164,7 +160,11 @@ def test_world_contract(name, world_params):
     assert np.all(w.esdf.origin <= w.bounds_lo + 1e-9) and np.all(
         w.esdf.upper >= w.bounds_hi - 1e-9
     )
-    assert w.track is w.tracks[w.track.name]
+    if name == "mesh_bank":  # its named tracks are its maps', one per file
+        assert w.tracks == {} and [t.name for t in w.map_tracks] == ["box"]
+        assert w.track is w.map_tracks[0]
+    else:
+        assert w.track is w.tracks[w.track.name]
     for t in w.tracks.values():
         w.validate_track(t, 0.3, 2, "world.track")
     if w.columns is not None and len(w.columns):
