@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import sys
 import time
 from types import ModuleType
@@ -103,9 +104,16 @@ def speed(world, agents: int, repeats: int, baseline: str | None) -> None:
     scan = np.zeros((*p.shape[:2], RAYS))
     d = current.Lidar.Params()
 
+    # Versions from before per-world layouts take no `layout` argument (the ESDF trace
+    # ignores it: one field for every world).
+    takes_layout = {
+        m: "layout" in inspect.signature(m._scan_rays).parameters for m in versions.values()
+    }
+
     def scan_once(module: ModuleType, full: bool) -> None:
+        layout = (None,) if takes_layout[module] else ()
         module._scan_rays(
-            world, None, state, cos_k, sin_k, d.n_sectors, MAX_RANGE, d.surface_offset,
+            world, None, *layout, state, cos_k, sin_k, d.n_sectors, MAX_RANGE, d.surface_offset,
             d.hit_epsilon, d.max_steps, full, scan,
         )  # fmt: skip
 
