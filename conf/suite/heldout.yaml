@@ -27,27 +27,37 @@ cases:
   thesis_track_4:
     overrides: [world=random_columns, world.layouts=shared, world.seed=0, "world.track=4",
                 env.n_agents=4, reset=start]
-  # (c) the PACNav forest replica's ten tracks, 3 agents.
+  # (c) the PACNav forest replica's ten tracks, 3 agents, 300 s per episode for their 40 m.
   forest_track_1:
-    overrides: [world=forest, world.layouts=shared, "world.track=1", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=1", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_2:
-    overrides: [world=forest, world.layouts=shared, "world.track=2", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=2", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_3:
-    overrides: [world=forest, world.layouts=shared, "world.track=3", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=3", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_4:
-    overrides: [world=forest, world.layouts=shared, "world.track=4", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=4", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_5:
-    overrides: [world=forest, world.layouts=shared, "world.track=5", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=5", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_6:
-    overrides: [world=forest, world.layouts=shared, "world.track=6", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=6", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_7:
-    overrides: [world=forest, world.layouts=shared, "world.track=7", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=7", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_8:
-    overrides: [world=forest, world.layouts=shared, "world.track=8", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=8", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_9:
-    overrides: [world=forest, world.layouts=shared, "world.track=9", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=9", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   forest_track_10:
-    overrides: [world=forest, world.layouts=shared, "world.track=10", env.n_agents=3, reset=start]
+    overrides: [world=forest, world.layouts=shared, "world.track=10", env.n_agents=3,
+                env.max_steps=15000, reset=start]
   # (d) case (a) with larger swarms.
   columns_8_agents:
     overrides: [world=random_columns, world.layouts=per_world, world.track=random,

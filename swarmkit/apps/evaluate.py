@@ -340,7 +340,12 @@ def eval_command(args: list[str]) -> int:
     from swarmkit.apps.runs import TEST_OVERRIDES, expand_run
 
     of_run = [Rule("hydra.run.dir", "the evaluation of a run goes into <run dir>/eval/<time>")]
-    refuse_unhonoured("eval", args, of_run if any(a.startswith("run=") for a in args) else [])
+    extra = of_run if any(a.startswith("run=") for a in args) else []
+    if any(a.startswith("suite=") for a in args):
+        from swarmkit.apps.suite import SUITE_RULES
+
+        extra = [*extra, *SUITE_RULES]
+    refuse_unhonoured("eval", args, extra)
     run_dir, args = expand_run(args, "run", TEST_OVERRIDES)
     if any(a.startswith("suite=") for a in args):
         from swarmkit.apps.suite import run_suite

@@ -2,8 +2,10 @@
 
 A suite is a YAML file (``conf/suite/<name>.yaml``, or any path) listing cases, each a
 set of overrides on top of the command's own. Every case flies the same seeded episodes
-whoever flies it, so a policy and the scripted controllers compare case by case. The
-command prints one table and writes one ``eval.json`` holding every case's metrics.
+whoever flies it, so a policy and the scripted controllers compare case by case: a
+case's world and start noise come from the suite alone, never from the run's experiment
+(which may have trained on other worlds) nor from the command line. The command prints
+one table and writes one ``eval.json`` holding every case's metrics.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from swarmkit.apps.overrides import Rule
 from swarmkit.core.config import compose, conf_dir
 from swarmkit.core.errors import ConfigError
 from swarmkit.core.files import write_json
@@ -62,6 +65,26 @@ def load_suite(name: str) -> tuple[int, list[str], dict[str, list[str]]]:
     return episodes, common, out
 
 
+# What makes a case's episodes: its world (layouts, tracks, random-track ranges) and the
+# noise on its starts. They come from the suite alone, so that a run whose experiment
+# trained on other worlds flies the very episodes a controller flies.
+EPISODE_KEYS = ("world", "env.start_jitter")
+SUITE_RULES = tuple(
+    Rule(key, "a suite's cases set the world and the starts they fly; write a case for it")
+    for key in EPISODE_KEYS
+)
+
+
+def episodes_of_case(rest: list[str], common: list[str], over: list[str]) -> Any:
+    """The config of one case: the flyer's (``rest``: its run's overrides or the typed
+    ones) with the case's overrides, and the case's episodes from the suite alone."""
+    cfg = compose([*rest, *common, *over])
+    episode = compose([*common, *over])
+    cfg.world = episode.world
+    cfg.env.start_jitter = episode.env.start_jitter
+    return cfg
+
+
 def run_suite(args: list[str], run_dir: Path | None) -> int:
     """Fly every case of the suite named in ``args`` and report them together."""
     from swarmkit.apps.evaluate import describe_worlds, episodes_config, rollout, summarize
@@ -81,7 +104,7 @@ def run_suite(args: list[str], run_dir: Path | None) -> int:
     plains = {}
     for case, over in cases.items():
         try:
-            plains[case] = to_plain(compose([*rest, *common, *over]))
+            plains[case] = to_plain(episodes_of_case(rest, common, over))
         except ConfigError as exc:
             raise ConfigError(f"suite case {case!r}: {exc}") from exc
         check_actor(plains[case], "eval")

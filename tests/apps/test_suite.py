@@ -68,3 +68,33 @@ def test_a_bad_suite_is_one_line_and_exit_2(tmp_path):
     assert out.stderr.strip().splitlines() == [
         "error: suite=nonesuch: unknown suite; one of heldout or a .yaml path"
     ]
+
+
+def test_a_case_flies_the_suites_world_whatever_the_run_trained_on():
+    from swarmkit.apps.suite import episodes_of_case
+    from swarmkit.core.env import to_plain
+
+    _, common, cases = load_suite("heldout")
+    # `generalize` trains on 80 to 120 columns with 0.1 m start noise: a forest case must
+    # not inherit the column count (the forest has no such parameter), and the column
+    # case flies its own 100 columns, as a controller does.
+    run = ["+experiment=generalize"]
+    forest = episodes_of_case(run, common, cases["forest_track_3"])
+    columns = episodes_of_case(run, common, cases["columns"])
+    alone = episodes_of_case(["controller=boids"], common, cases["columns"])
+    assert "n_columns" not in forest.world and str(forest.world.track) == "3"
+    assert columns.world == alone.world and columns.world.n_columns == 100
+    assert columns.env.start_jitter == alone.env.start_jitter == 0.0
+    # The policy's side stays the run's: 12 sectors in point form, three neighbours.
+    assert (columns.sensor.n_sectors, columns.sensor.sector_obs) == (12, "point")
+    assert columns.sensor.n_neighbours == 3 and alone.sensor.name == "full_state"
+    assert to_plain(forest)["world"]["name"] == "forest"
+
+
+def test_world_settings_typed_with_a_suite_are_refused(tmp_path):
+    out = swarmkit("eval", "controller=waypoint", "suite=heldout", "world.seed=3", cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "error: world.seed=3: swarmkit eval cannot honour it: a suite's cases set the world "
+        "and the starts they fly; write a case for it"
+    ]

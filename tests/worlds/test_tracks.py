@@ -148,7 +148,9 @@ def world_params(tmp_path):
     track = {"waypoints": [{"position": [5, 0, 1]}], "starts": [[0.5, -1, 1], [0.5, 1, 1]]}
     return {
         "mesh": {"path": str(path), "padding": 3.0, "tracks": {"a": track}},
-        "mesh_bank": {"paths": [str(path)], "padding": 3.0, "track": "own", "tracks": {"box": track}},
+        "mesh_bank": {
+            "paths": [str(path)], "padding": 3.0, "track": "own", "tracks": {"box": track},
+        },  # fmt: skip
     }
 
 
