@@ -341,13 +341,14 @@ def eval_command(args: list[str]) -> int:
 
     of_run = [Rule("hydra.run.dir", "the evaluation of a run goes into <run dir>/eval/<time>")]
     extra = of_run if any(a.startswith("run=") for a in args) else []
-    if any(a.startswith("suite=") for a in args):
+    suite = any(a.startswith("suite=") for a in args)
+    if suite:
         from swarmkit.apps.suite import SUITE_RULES
 
         extra = [*extra, *SUITE_RULES]
     refuse_unhonoured("eval", args, extra)
     run_dir, args = expand_run(args, "run", TEST_OVERRIDES)
-    if any(a.startswith("suite=") for a in args):
+    if suite:
         from swarmkit.apps.suite import run_suite
 
         return run_suite(args, run_dir)

@@ -78,10 +78,12 @@ SUITE_RULES = tuple(
 def episodes_of_case(rest: list[str], common: list[str], over: list[str]) -> Any:
     """The config of one case: the flyer's (``rest``: its run's overrides or the typed
     ones) with the case's overrides, and the case's episodes from the suite alone."""
+    from omegaconf import OmegaConf
+
     cfg = compose([*rest, *common, *over])
     episode = compose([*common, *over])
-    cfg.world = episode.world
-    cfg.env.start_jitter = episode.env.start_jitter
+    for key in EPISODE_KEYS:
+        OmegaConf.update(cfg, key, OmegaConf.select(episode, key), merge=False)
     return cfg
 
 
