@@ -202,6 +202,10 @@ class Lidar(Sensor):
 
     def bind(self, batch: WorldBatch) -> None:
         if batch.per_world and batch.exact and self._columns is None:
+            if self.params.tracer == "auto":
+                # A base layout of no columns still draws columns per world: intersect them.
+                self._columns = np.zeros((1, 0, 5), dtype=np.float64)
+        if batch.per_world and batch.exact and self._columns is None:
             raise ConfigError(
                 f"sensor.tracer={self.params.tracer}: per-world layouts have no ESDF grid to "
                 f"trace; with world.layouts=per_world use sensor.tracer=auto or columns"

@@ -222,6 +222,26 @@ def test_a_sensor_that_reads_one_world_is_refused_with_per_world_layouts():
         swarmkit.make_env([*PER_WORLD, "env.n_worlds=2", "sensor.tracer=esdf"])
 
 
+def test_a_density_range_from_no_columns_traces_the_columns_each_world_draws():
+    # The base layout of a [0, 3] range has no columns, yet the worlds that draw some must
+    # see them, and the ones that draw none read every ray at the sensor's range.
+    env, _ = _flown(
+        [*PER_WORLD, "env.n_worlds=24", "world.n_columns=[0,3]", "sensor.full_scan=true"], steps=3
+    )
+    b, p, state = env.worlds, env.sensor.params, env.state
+    assert b.n_columns.min() == 0 and b.n_columns.max() == 3
+    assert np.all(env.sensor.scan[b.n_columns == 0] == np.float32(p.max_range))
+    hits = 0
+    for w in np.flatnonzero(b.n_columns > 0):
+        for a in range(env.n_agents):
+            q = state[w, a, 6:10]
+            yaw = np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+            want = _exact_ranges(b.world_columns(w), state[w, a, 0:3], yaw, p.n_rays, p.max_range)
+            assert np.allclose(env.sensor.scan[w, a], want, atol=1e-4), (w, a)
+            hits += int((want < p.max_range).sum())
+    assert hits > 0  # some rays met a column, so the comparison tested a trace
+
+
 def test_a_world_with_one_layout_refuses_per_world():
     with pytest.raises(ConfigError, match="one fixed layout"):
         swarmkit.make_env(["world=empty", "world.track=line", *LIDAR, "world.layouts=per_world"])
