@@ -12,5 +12,6 @@ sector_obs: range          # range | point: each sector's closest return as its 
 neighbour_order: nearest   # nearest | index, order of the others' relative positions p_j - p
 n_neighbours: null         # count, the nearest others observed (null: all); a fixed count keeps
                            # the observation's size for any swarm, missing ones a far point ahead
+neighbour_velocity: false  # also observe v_j - v of the listed others (world frame, m/s), after their positions
 range_noise_std: 0.0       # m, std of Gaussian noise on each return (0 = off)
 neighbour_noise_std: 0.0   # m, std of Gaussian noise on each p_j - p (0 = off)

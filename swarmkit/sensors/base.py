@@ -48,12 +48,17 @@ def write_waypoint(state, waypoint, informed, w, a, out, o):
 
 
 @nb.njit(cache=True, inline="always")
-def write_neighbours(state, w, a, noise, nearest, rel, dist, order, out, o, k_out, pad_x, pad_y):
-    """Write p_j - p_i (world frame, m) of ``k_out`` other agents into ``out[o:]``.
+def write_neighbours(
+    state, w, a, noise, nearest, rel, dist, order, out, o, k_out, pad_x, pad_y, o_vel=-1
+):
+    """Write p_j - p_i (world frame, m) of ``k_out`` other agents into ``out[o:]``, and
+    with ``o_vel >= 0`` their v_j - v_i (world frame, m/s, noise-free) in the same order
+    into ``out[o_vel:]``.
 
     ``nearest`` orders them by (noisy) distance, nearest first, ties by index; otherwise
     by agent index. With fewer than ``k_out`` others the missing slots hold the far point
-    ``(pad_x, pad_y, 0)``. ``rel`` (A, 3), ``dist`` (A,) and ``order`` (A,) are scratch.
+    ``(pad_x, pad_y, 0)`` and a zero velocity. ``rel`` (A, 3), ``dist`` (A,) and ``order``
+    (A,) are scratch.
     """
     n = state.shape[1]
     noisy = noise.shape[0] > 0
@@ -84,6 +89,22 @@ def write_neighbours(state, w, a, noise, nearest, rel, dist, order, out, o, k_ou
         out[o + 3 * k] = pad_x
         out[o + 3 * k + 1] = pad_y
         out[o + 3 * k + 2] = 0.0
+    if o_vel < 0:
+        return
+    for k in range(min(m, k_out)):
+        j = order[k] + (1 if order[k] >= a else 0)  # the others skip agent a
+        for d in range(3):
+            out[o_vel + 3 * k + d] = state[w, j, 3 + d] - state[w, a, 3 + d]
+    for k in range(m, k_out):
+        for d in range(3):
+            out[o_vel + 3 * k + d] = 0.0
+
+
+def neighbour_velocities(observed: bool, k_neighbours: int) -> tuple[Component, ...]:
+    """The block of v_j - v_i of the listed others, when the sensor observes them."""
+    if not observed:
+        return ()
+    return (Component("neighbour_velocities", 3 * k_neighbours, "world", "m/s"),)
 
 
 def neighbour_count(n_neighbours: int | None, n_agents: int) -> int:

@@ -1,7 +1,9 @@
 """Full-state observation with perfect knowledge of the nearest columns (section 4.2.3).
 
 ``S_O = [p, v, R(q), p_wp, p_1..p_{n-1}, r_1..r_m]``, dim 18 + 3 (n - 1) + 2 m, every
-vector in the world frame. Needs a world made of vertical columns (primitives).
+vector in the world frame. Needs a world made of vertical columns (primitives). With
+``neighbour_velocity`` the others' velocities relative to the agent's follow their
+positions: 3 (n - 1) more.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from swarmkit.core.sensor import Component, Sensor
 from swarmkit.core.world import World
 from swarmkit.sensors.base import (
     neighbour_count,
+    neighbour_velocities,
     write_neighbours,
     write_rotation,
     write_waypoint,
@@ -44,6 +47,8 @@ class FullState(Sensor):
         # count, others observed (the nearest ones); null: all others. A fixed count keeps
         # the observation's size when the swarm grows; missing ones are a far point ahead.
         n_neighbours: int | None = None
+        # -, also observe each listed other's velocity relative to the agent's own
+        neighbour_velocity: bool = False
         pad_distance: float = 50.0  # m, range of the stand-in for a missing column
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
 
@@ -75,9 +80,10 @@ class FullState(Sensor):
             Component("rotation", 9, "body->world", "-"),  # R(q), row-major
             Component("waypoint", 3, "world", "m"),  # p_wp - p, zeros when uninformed
             Component("neighbours", 3 * self.k_neighbours, "world", "m"),  # p_j - p
+            *neighbour_velocities(params.neighbour_velocity, self.k_neighbours),
             Component("columns", 2 * m, "world", "m"),  # column centre xy - p xy
         )
-        self.obs_dim = 18 + 3 * self.k_neighbours + 2 * m
+        self.obs_dim = sum(c.size for c in self.components)
 
     def check_world(self, world: World) -> None:
         if not world.has_primitives:
@@ -127,6 +133,7 @@ class FullState(Sensor):
             p.n_columns,
             p.neighbour_order == "nearest",
             self.k_neighbours,
+            p.neighbour_velocity,
             p.pad_distance,
             noise,
             out,
@@ -204,13 +211,15 @@ def _full_state_kernel(
     m,
     nearest,
     k_nb,
+    velocities,
     pad,
     noise,
     out,
 ):
     n_worlds, n_agents = state.shape[0], state.shape[1]
     o_nb = 18
-    o_col = 18 + 3 * k_nb
+    o_vel = 18 + 3 * k_nb if velocities else -1
+    o_col = 18 + 3 * k_nb * (2 if velocities else 1)
     # Worlds go in blocks so the scratch arrays are allocated once per block.
     n_blocks = (n_worlds + WORLDS_PER_BLOCK - 1) // WORLDS_PER_BLOCK
     for b in nb.prange(n_blocks):
@@ -237,7 +246,8 @@ def _full_state_kernel(
                     yaw = yaw_of(qw, qx, qy, qz)
                     pad_x, pad_y = pad * np.cos(yaw), pad * np.sin(yaw)
                 write_neighbours(
-                    state, w, a, noise, nearest, rel, dist, order, o, o_nb, k_nb, pad_x, pad_y
+                    state, w, a, noise, nearest, rel, dist, order, o, o_nb, k_nb, pad_x, pad_y,
+                    o_vel,
                 )
                 filled = _nearest_columns(
                     cols, n_cols, grid_lo, cell, grid_shape, offsets, indices, px, py, best_d,

@@ -6,6 +6,8 @@ writes 18 + ..., but without p the fixed part is v (3) + R (9) + p_wp (3) = 15. 
 scan's closest point per sector is kept for the obstacle avoidance reward (eq. 4.8).
 With ``sector_obs: point`` the observation carries that point itself (its x and y
 relative to the agent, world frame) instead of its distance: dim 15 + 3 (n - 1) + 2 m.
+With ``neighbour_velocity`` the others' velocities relative to the agent's follow their
+positions: 3 (n - 1) more.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from swarmkit.core.sensor import NO_NOISE3, Component, Sensor
 from swarmkit.core.world import Esdf, World, WorldBatch
 from swarmkit.sensors.base import (
     neighbour_count,
+    neighbour_velocities,
     write_neighbours,
     write_rotation,
     write_waypoint,
@@ -90,6 +93,8 @@ class Lidar(Sensor):
         # count, others observed (the nearest ones); null: all others. A fixed count keeps
         # the observation's size when the swarm grows; missing ones are a far point ahead.
         n_neighbours: int | None = None
+        # -, also observe each listed other's velocity relative to the agent's own
+        neighbour_velocity: bool = False
         sector_obs: Literal["range", "point"] = "range"  # -, what each sector adds (class notes)
         range_noise_std: float = 0.0  # m, std of Gaussian noise on each return
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
@@ -159,6 +164,7 @@ class Lidar(Sensor):
             Component("rotation", 9, "body->world", "-"),  # R(q), row-major
             Component("waypoint", 3, "world", "m"),  # p_wp - p, zeros when uninformed
             Component("neighbours", 3 * self.k_neighbours, "world", "m"),  # p_j - p
+            *neighbour_velocities(params.neighbour_velocity, self.k_neighbours),
             # The closest return per sector, sectors in body-fixed order: its range, or its
             # point (x, y of each sector in turn).
             Component("sectors", m, "-", "m")
@@ -263,6 +269,7 @@ class Lidar(Sensor):
             p.max_range,
             p.neighbour_order == "nearest",
             self.k_neighbours,
+            p.neighbour_velocity,
             p.sector_obs == "point",
             range_noise,
             nb_noise,
@@ -998,6 +1005,7 @@ def _lidar_kernel(
     max_range,
     nearest,
     k_nb,
+    velocities,
     points,
     range_noise,
     nb_noise,
@@ -1013,7 +1021,8 @@ def _lidar_kernel(
     n_rays = cos_k.shape[0]
     per = n_rays // m
     noisy = range_noise.shape[0] > 0
-    o_sec = 15 + 3 * k_nb
+    o_vel = 15 + 3 * k_nb if velocities else -1
+    o_sec = 15 + 3 * k_nb * (2 if velocities else 1)
     per_chunk = max(_AGENTS_PER_CHUNK // n_agents, 1)  # worlds per parallel work item
     for chunk in nb.prange((n_worlds + per_chunk - 1) // per_chunk):
         rel = np.empty((n_agents, 3))
@@ -1037,7 +1046,7 @@ def _lidar_kernel(
                 c, s = np.cos(yaw), np.sin(yaw)
                 write_neighbours(
                     state, w, a, nb_noise, nearest, rel, dist, order, o, 15, k_nb,
-                    max_range * c, max_range * s,
+                    max_range * c, max_range * s, o_vel,
                 )  # fmt: skip
                 for sec in range(m):
                     k = sec * per

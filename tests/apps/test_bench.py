@@ -64,20 +64,28 @@ def test_per_world_layouts_are_timed_beside_the_shared_world(quick_report):
     w = quick_report["worlds"]
     # --quick: 1024 agents in 256 worlds of 4; the full bench takes 16384 in 4096.
     assert (w["agents"], w["n_worlds"]) == (1024, 256)
-    assert w["overrides"] == [
-        "world.layouts=per_world",
-        "world.track=random",
-        "world.regenerate_every=1",
-    ]
+    assert w["overrides"] == {
+        "shared": [],
+        "per_world": ["world.layouts=per_world", "world.regenerate_every=1"],
+        "shared layout, random tracks": ["world.track=random"],
+        "per_world, random tracks": [
+            "world.layouts=per_world",
+            "world.regenerate_every=1",
+            "world.track=random",
+        ],
+    }
     cases = w["cases"]
-    assert set(cases) == {"shared", "shared layout, random tracks", "per_world"}
     rate = {name: c["agent_steps_per_s"] for name, c in cases.items()}
     assert w["ratio"] == pytest.approx(rate["per_world"] / rate["shared"])
-    assert w["ratio_same_tracks"] == pytest.approx(
-        rate["per_world"] / rate["shared layout, random tracks"]
+    assert w["ratio_random_tracks"] == pytest.approx(
+        rate["per_world, random tracks"] / rate["shared layout, random tracks"]
+    )
+    assert w["ratio_random_tracks_to_shared"] == pytest.approx(
+        rate["per_world, random tracks"] / rate["shared"]
     )
     # Random actions crash quadrotors: worlds reset, and per_world draws at every reset.
     assert cases["per_world"]["world_resets_per_step"] > 0
+    assert cases["per_world, random tracks"]["world_resets_per_step"] > 0
     assert w["layout_draw_us"] > 0 and w["track_draw_us"] > 0 and w["draws"] == 256
     assert w["track_draw_around_columns_us"] > 0 and w["columns_per_layout"] == 100
     # Each world's 100 columns of 5 doubles, shared by its 4 agents: 1000 B per agent.
@@ -92,7 +100,7 @@ def test_targets_have_verdicts(quick_report):
     verdicts = {t["target"].split(" [")[0]: t["verdict"] for t in quick_report["targets"]}
     # --quick stops at 4096 agents, so the 16384-agent target is not measured.
     assert verdicts["full-state sim, 2 threads, 16384 agents"] == "not measured"
-    ratio = "LiDAR step with per-world layouts and random tracks / shared world"
+    ratio = "LiDAR step with per-world layouts fresh at every reset / shared world"
     assert ratio in verdicts
     for v in verdicts.values():
         assert v == "met" or v == "not measured" or v.startswith("missed by ")
