@@ -24,6 +24,7 @@ sensor:
   n_sectors: 12          # 30 deg sectors: the thesis's 60 deg ones hide gaps between columns
   sector_obs: point      # each sector's closest return as its x, y (where in the sector it lies)
   n_neighbours: 3        # the three nearest others: a fixed size that larger swarms keep
+  neighbour_velocity: true  # and their velocities: agent contacts fell from 2-9 to 0-2 of 32 episodes
 reward:
   obstacle_avoidance:
     variant: lidar       # eq. 4.8: closest LiDAR point of each sector
