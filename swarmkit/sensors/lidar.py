@@ -394,7 +394,9 @@ def _ray_columns(world: World, tracer: str) -> np.ndarray | None:
             f"sensor.tracer=columns: world {world.name!r} has no columns to intersect; "
             f"use sensor.tracer=esdf or auto"
         )
-    return np.ascontiguousarray(world.columns, dtype=np.float64)[None]
+    # Sorted by x, as the tracer reads them (the order of a minimum does not matter).
+    columns = np.asarray(world.columns, dtype=np.float64)
+    return np.ascontiguousarray(columns[np.argsort(columns[:, 0], kind="stable")])[None]
 
 
 class _GridWorld:
@@ -1068,15 +1070,20 @@ def _lidar_kernel(
 
 
 @nb.njit(cache=True, inline="always")
-def _intersect_columns(columns, px, py, pz, yaw, cos_k, sin_k, max_range, row, dir_x, dir_y):
+def _intersect_columns(
+    columns, max_radius, px, py, pz, yaw, cos_k, sin_k, max_range, row, dir_x, dir_y
+):
     """Exact ranges of one agent's horizontal rays against vertical columns, into ``row``.
 
     A column [x, y, r, z_min, z_max] is seen at the agent's height pz when z_min <= pz <=
-    z_max. Only columns closer than ``max_range`` + r are visited, and of each only the
-    rays within a bound of its angular half-width asin(r / D) of its bearing: every hit
-    still passes the exact ray-circle test, so the approximate bearing and bound only
-    decide which rays to test. An agent inside a column reads 0 on every ray, as
-    the ESDF tracer does; a NaN position or heading reads NaN.
+    z_max. The columns are sorted by x and none has a radius above ``max_radius``: only
+    the rows whose x lies within ``max_range + max_radius`` of the agent's are read (a
+    binary search finds the first), and of those only the columns closer than
+    ``max_range`` + r are visited, and of each only the rays within a bound of its
+    angular half-width asin(r / D) of its bearing: every hit still passes the exact
+    ray-circle test, so the window, the approximate bearing and the bound only decide
+    which rays to test. An agent inside a column reads 0 on every ray, as the ESDF
+    tracer does; a NaN position or heading reads NaN.
     """
     n = cos_k.shape[0]
     step = 2.0 * np.pi / n
@@ -1089,7 +1096,19 @@ def _intersect_columns(columns, px, py, pz, yaw, cos_k, sin_k, max_range, row, d
         for r in range(n):
             row[r] = np.nan
         return
-    for j in range(columns.shape[0]):
+    # The window of rows in reach along x: rows that lie farther in x alone cannot be.
+    window = max_range + max_radius
+    lo_x, hi_x = px - window, px + window
+    first, end = 0, columns.shape[0]
+    while first < end:
+        mid = (first + end) // 2
+        if columns[mid, 0] <= lo_x:
+            first = mid + 1
+        else:
+            end = mid
+    for j in range(first, columns.shape[0]):
+        if columns[j, 0] >= hi_x:
+            break
         if pz < columns[j, 3] or pz > columns[j, 4]:
             continue
         dx = columns[j, 0] - px
@@ -1145,7 +1164,11 @@ def _bearing(dx, dy):
 @nb.njit(cache=True, parallel=True)
 def _column_scan_kernel(columns, layout, state, cos_k, sin_k, max_range, scan):
     """Every agent's scan, ``scan`` (W, A, n_rays) m, from the exact hits with the columns
-    (L, C, 5) of each world's layout ``layout[w]``."""
+    (L, C, 5) of each world's layout ``layout[w]``, each layout's rows sorted by x."""
+    max_radius = np.zeros(columns.shape[0])
+    for g in nb.prange(columns.shape[0]):
+        for j in range(columns.shape[1]):
+            max_radius[g] = max(max_radius[g], columns[g, j, 2])
     n_agents = state.shape[1]
     total = state.shape[0] * n_agents
     n = cos_k.shape[0]
@@ -1156,7 +1179,8 @@ def _column_scan_kernel(columns, layout, state, cos_k, sin_k, max_range, scan):
             w = k // n_agents
             a = k - w * n_agents
             yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
+            g = layout[w]
             _intersect_columns(
-                columns[layout[w]], state[w, a, 0], state[w, a, 1], state[w, a, 2], yaw,
-                cos_k, sin_k, max_range, scan[w, a], dir_x, dir_y,
+                columns[g], max_radius[g], state[w, a, 0], state[w, a, 1], state[w, a, 2],
+                yaw, cos_k, sin_k, max_range, scan[w, a], dir_x, dir_y,
             )  # fmt: skip
