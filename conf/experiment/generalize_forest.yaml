@@ -25,7 +25,6 @@ sensor:
   n_sectors: 12
   sector_obs: point
   n_neighbours: 2        # both others: the forest swarm is three
-  neighbour_velocity: true  # and their velocities: agent contacts ended most forest episodes without them
 reward:
   obstacle_avoidance:
     variant: lidar
