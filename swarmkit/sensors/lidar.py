@@ -208,14 +208,13 @@ class Lidar(Sensor):
 
     def bind(self, batch: WorldBatch) -> None:
         if batch.per_world and batch.exact and self._columns is None:
-            if self.params.tracer == "auto":
-                # A base layout of no columns still draws columns per world: intersect them.
-                self._columns = np.zeros((1, 0, 5), dtype=np.float64)
-        if batch.per_world and batch.exact and self._columns is None:
-            raise ConfigError(
-                f"sensor.tracer={self.params.tracer}: per-world layouts have no ESDF grid to "
-                f"trace; with world.layouts=per_world use sensor.tracer=auto or columns"
-            )
+            if self.params.tracer != "auto":
+                raise ConfigError(
+                    f"sensor.tracer={self.params.tracer}: per-world layouts have no ESDF grid "
+                    f"to trace; with world.layouts=per_world use sensor.tracer=auto or columns"
+                )
+            # A base layout of no columns still draws columns per world: intersect those.
+            self._columns, self._max_radius = np.zeros((1, 0, 5)), np.zeros(1)
         super().bind(batch)
         # One grid per map of a bank, made once: the tracer keeps what it derives from a
         # grid per grid object.
@@ -231,6 +230,7 @@ class Lidar(Sensor):
             )
         _ray_grid(world.esdf.values)  # decide once whether rays read one layer or all
         self._columns = _ray_columns(world, self.params.tracer)
+        self._max_radius = _max_radius(self._columns)
 
     def observe(
         self,
@@ -251,14 +251,15 @@ class Lidar(Sensor):
             )
         nb_noise = self.neighbour_noise(rng, n_worlds, p.neighbour_noise_std)
         full = p.full_scan or p.range_noise_std > 0.0  # noise applies to every true range
-        columns = self._columns
+        columns, max_radius = self._columns, self._max_radius
         batch = self.worlds
         if batch is not None and batch.per_world and columns is not None:
-            columns = batch.columns
+            columns, max_radius = batch.columns, batch.max_radius
         if batch is not None and batch.per_world and columns is None:
             self._scan_bank(state, full)
         else:
-            self._scan(self.world, columns, self.layout_rows(n_worlds), state, full, self.scan)
+            layout = self.layout_rows(n_worlds)
+            self._scan(self.world, columns, layout, state, full, self.scan, max_radius)
         _lidar_kernel(
             state,
             waypoint,
@@ -279,11 +280,11 @@ class Lidar(Sensor):
             self.sector_points,
         )
 
-    def _scan(self, world, columns, layout, state, full, scan) -> None:
+    def _scan(self, world, columns, layout, state, full, scan, max_radius=None) -> None:
         p = self.params
         _scan_rays(
             world, columns, layout, state, self._cos, self._sin, p.n_sectors, p.max_range,
-            p.surface_offset, p.hit_epsilon, p.max_steps, full, scan,
+            p.surface_offset, p.hit_epsilon, p.max_steps, full, scan, max_radius,
         )  # fmt: skip
 
     def _scan_bank(self, state: np.ndarray, full: bool) -> None:
@@ -364,13 +365,18 @@ def _cast(world, positions, yaw, n_rays, max_range, level, eps, max_steps, trace
 
 
 def _scan_rays(
-    world, columns, layout, state, cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan
+    world, columns, layout, state, cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan,
+    max_radius=None,
 ) -> None:
     """Every agent's ranges into ``scan`` (W, A, n_rays): exact hits with ``columns``
-    (L, C, 5), world ``w`` seeing layout ``layout[w]``, when given, else sphere tracing
-    through the ESDF. ``m`` sectors and ``full`` as in :class:`Lidar`."""
+    (L, C, 5), each layout sorted by x, world ``w`` seeing layout ``layout[w]``, when
+    given, else sphere tracing through the ESDF. ``max_radius`` (L,) bounds each layout's
+    radii (default: computed from ``columns``). ``m`` sectors and ``full`` as in
+    :class:`Lidar`."""
     if columns is not None:
-        _column_scan_kernel(columns, layout, state, cos_k, sin_k, max_range, scan)
+        if max_radius is None:
+            max_radius = _max_radius(columns)
+        _column_scan_kernel(columns, max_radius, layout, state, cos_k, sin_k, max_range, scan)
         return
     esdf = world.esdf
     grid, kinks = _ray_fields(esdf.values)
@@ -397,6 +403,13 @@ def _ray_columns(world: World, tracer: str) -> np.ndarray | None:
     # Sorted by x, as the tracer reads them (the order of a minimum does not matter).
     columns = np.asarray(world.columns, dtype=np.float64)
     return np.ascontiguousarray(columns[np.argsort(columns[:, 0], kind="stable")])[None]
+
+
+def _max_radius(columns: np.ndarray | None) -> np.ndarray | None:
+    """The largest radius of each layout of ``columns`` (L, C, 5), 0 for one of none."""
+    if columns is None:
+        return None
+    return np.max(columns[:, :, 2], axis=1, initial=0.0)
 
 
 class _GridWorld:
@@ -1162,13 +1175,10 @@ def _bearing(dx, dy):
 
 
 @nb.njit(cache=True, parallel=True)
-def _column_scan_kernel(columns, layout, state, cos_k, sin_k, max_range, scan):
+def _column_scan_kernel(columns, max_radius, layout, state, cos_k, sin_k, max_range, scan):
     """Every agent's scan, ``scan`` (W, A, n_rays) m, from the exact hits with the columns
-    (L, C, 5) of each world's layout ``layout[w]``, each layout's rows sorted by x."""
-    max_radius = np.zeros(columns.shape[0])
-    for g in nb.prange(columns.shape[0]):
-        for j in range(columns.shape[1]):
-            max_radius[g] = max(max_radius[g], columns[g, j, 2])
+    (L, C, 5) of each world's layout ``layout[w]``, each layout's rows sorted by x and no
+    radius above its ``max_radius`` (L,)."""
     n_agents = state.shape[1]
     total = state.shape[0] * n_agents
     n = cos_k.shape[0]
