@@ -168,6 +168,20 @@ _SKIP_SLACK = 1e-9
 
 
 @nb.njit(cache=True, inline="always")
+def first_row_from(columns, x):
+    """The first row of ``columns`` sorted by x whose x is not below ``x`` (binary search;
+    the row count when there is none)."""
+    lo, hi = 0, columns.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if columns[mid, 0] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@nb.njit(cache=True, inline="always")
 def sorted_column_distance(columns, max_radius, x, y, z):
     """:func:`column_distance` of ``columns`` sorted by x, the same value, from far fewer
     columns: they are visited outward from the point's x, nearer gap in x first, and the
@@ -176,13 +190,7 @@ def sorted_column_distance(columns, max_radius, x, y, z):
     skipped without a square root when its centre is too far across to be nearer.
     """
     n = columns.shape[0]
-    lo, hi = 0, n  # the first row whose x is not below the point's
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if columns[mid, 0] < x:
-            lo = mid + 1
-        else:
-            hi = mid
+    lo = first_row_from(columns, x)
     best = np.inf
     left, right = lo - 1, lo
     while left >= 0 or right < n:

@@ -22,7 +22,7 @@ import numpy as np
 from swarmkit.core.errors import ConfigError, require
 from swarmkit.core.registry import SENSORS
 from swarmkit.core.sensor import NO_NOISE3, Component, Sensor
-from swarmkit.core.world import Esdf, World, WorldBatch
+from swarmkit.core.world import Esdf, World, WorldBatch, first_row_from
 from swarmkit.sensors.base import (
     neighbour_count,
     neighbour_velocities,
@@ -1112,14 +1112,7 @@ def _intersect_columns(
     # The window of rows in reach along x: rows that lie farther in x alone cannot be.
     window = max_range + max_radius
     lo_x, hi_x = px - window, px + window
-    first, end = 0, columns.shape[0]
-    while first < end:
-        mid = (first + end) // 2
-        if columns[mid, 0] <= lo_x:
-            first = mid + 1
-        else:
-            end = mid
-    for j in range(first, columns.shape[0]):
+    for j in range(first_row_from(columns, lo_x), columns.shape[0]):
         if columns[j, 0] >= hi_x:
             break
         if pz < columns[j, 3] or pz > columns[j, 4]:
