@@ -62,6 +62,9 @@ train:
                        # (param: n_columns, column_radius, n_trees ... or random_track.<field>)
                        # through stages (its unit; a value or [low, high]) when the success of
                        # the last `window` training episodes reaches `promote_at`; docs/worlds.md
+  imitation: null      # {teacher, steps, ...}: the policy first imitates a controller plugin
+                       # (boids, pacnav, waypoint) DAgger-style for `steps` agent-steps, then PPO
+                       # goes on from it; docs/training.md
 
 per_track: {}          # an experiment's settings for each world.track, read by its other keys
                        # through interpolations (conf/experiment/lidar.yaml)

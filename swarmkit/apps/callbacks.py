@@ -380,9 +380,12 @@ class WallClockLimit(BaseCallback):
     def __init__(self, minutes: float) -> None:
         super().__init__()
         self.minutes = minutes
+        self.start: float | None = None
 
     def _on_training_start(self) -> None:
-        self.start = time.time()
+        # Once: an imitation phase and the PPO after it share one budget.
+        if self.start is None:
+            self.start = time.time()
 
     def _on_step(self) -> bool:
         elapsed = (time.time() - self.start) / 60.0
@@ -401,9 +404,13 @@ class ProgressBar(BaseCallback):
     def __init__(self, total: int) -> None:
         super().__init__()
         self.total = total
+        self.bar = None
 
     def _on_training_start(self) -> None:
         from tqdm.auto import tqdm
+
+        if self.bar is not None:  # PPO after an imitation phase: the same bar goes on
+            return
 
         self.bar = tqdm(
             total=self.total,

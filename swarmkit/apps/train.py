@@ -85,6 +85,48 @@ class CurriculumParams:
 
 
 @dataclass
+class ImitationParams:
+    """``train.imitation``: the teacher and the phase's budget."""
+
+    teacher: str  # a controller plugin (conf/controller/): boids, pacnav, waypoint
+    teacher_params: dict[str, Any] = field(default_factory=dict)  # its parameters (else defaults)
+    steps: int = 10_000_000  # agent-steps of the imitation phase, counted in train.total_timesteps
+    # Fraction of the phase over which the teacher's share of worlds falls from 1 to 0.
+    teacher_share_span: float = 0.5
+    learning_rate: float = 1e-3  # Adam step size of the regression
+    batch_size: int = 4096  # samples per gradient step
+    updates: int = 8  # gradient steps after each rollout of algo.n_steps steps
+    buffer: int = 2_000_000  # most recent samples kept for the regression
+    critic_warmup: int = 2_000_000  # agent-steps of PPO after the phase with the actor frozen
+
+    def __post_init__(self) -> None:
+        require(self.steps >= 1, "steps", self.steps, "must be at least 1")
+        require(
+            0.0 <= self.teacher_share_span <= 1.0,
+            "teacher_share_span",
+            self.teacher_share_span,
+            "a fraction of the phase in [0, 1]",
+        )
+        require(self.learning_rate > 0, "learning_rate", self.learning_rate, "must be positive")
+        require(self.batch_size >= 1, "batch_size", self.batch_size, "must be at least 1")
+        require(self.updates >= 1, "updates", self.updates, "must be at least 1")
+        require(
+            self.buffer >= self.batch_size,
+            "buffer",
+            self.buffer,
+            f"must hold at least one batch (batch_size={self.batch_size})",
+        )
+        require(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, "must be >= 0")
+
+    def teacher_share(self, done: int) -> float:
+        """The probability that a world is flown by the teacher, ``done`` steps into training."""
+        span = self.teacher_share_span * self.steps
+        if span <= 0:
+            return 0.0
+        return float(max(0.0, 1.0 - done / span))
+
+
+@dataclass
 class TrainParams:
     """The ``train`` config group: budget and what a run writes."""
 
@@ -108,6 +150,9 @@ class TrainParams:
     # Moves a world generator parameter through stages as the training success rises
     # (null: the configured world throughout); evaluations fly the configured world.
     curriculum: CurriculumParams | None = None
+    # A controller plugin the policy imitates before PPO (null: PPO from scratch);
+    # swarmkit/apps/imitation.py.
+    imitation: ImitationParams | None = None
 
     def __post_init__(self) -> None:
         require(
@@ -153,6 +198,13 @@ class TrainParams:
             span,
             "[begin, end]: fractions of total_timesteps with 0 <= begin <= end <= 1",
         )
+        if self.imitation is not None:
+            require(
+                self.imitation.steps <= self.total_timesteps,
+                "imitation.steps",
+                self.imitation.steps,
+                f"its steps must fit in total_timesteps={self.total_timesteps}",
+            )
 
 
 def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
@@ -226,6 +278,7 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         ProgressBar,
         SwarmMetrics,
         WallClockLimit,
+        save_pair,
     )
     from swarmkit.apps.evaluate import episodes_config
     from swarmkit.apps.runs import (
@@ -323,13 +376,36 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         )
     if tp.progress:
         callbacks.append(ProgressBar(tp.total_timesteps))
-    remaining = tp.total_timesteps - done_steps
-    if remaining > 0:
+    imitation = tp.imitation
+    if imitation is not None:
+        from swarmkit.apps.imitation import FrozenActor, build_teacher
+
+        build_teacher(imitation, env)  # a wrong teacher or parameter fails before any step
+        callbacks.append(FrozenActor(imitation.steps, imitation.steps + imitation.critic_warmup))
+    callback = CallbackList(callbacks)
+    go_on = True
+    if imitation is not None and done_steps < imitation.steps:
+        from swarmkit.apps.imitation import imitate
+
+        # The phase sets up what PPO's learn() would (logger, callbacks, the env's first
+        # observation); learn() below then goes on from the same step count.
+        _, callback = model._setup_learn(
+            tp.total_timesteps - done_steps, callback, not resume, "ppo"
+        )
+        callback.on_training_start(locals(), globals())
+        go_on = imitate(model, imitation, algo.n_steps, callback, int(plain.get("seed", 0)))
+        if go_on:
+            # The policy as imitation left it, beside what PPO makes of it.
+            imitated = run_dir / "imitated"
+            save_pair(model, imitated / "model.zip", imitated / "vecnormalize.pkl")
+        else:
+            callback.on_training_end()
+    if go_on and model.num_timesteps < tp.total_timesteps:
         model.learn(
-            total_timesteps=remaining,
-            callback=CallbackList(callbacks),
+            total_timesteps=tp.total_timesteps - model.num_timesteps,
+            callback=callback,
             tb_log_name="ppo",
-            reset_num_timesteps=not resume,
+            reset_num_timesteps=not resume and imitation is None,
         )
     final = run_dir / "final"
     final.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,182 @@
+"""Imitation before PPO: a scripted controller teaches the policy, DAgger-style.
+
+``train.imitation={teacher: boids, steps: ...}`` starts a training with a phase in which
+the policy learns to act as a controller plugin does, from the same observations:
+
+- the env is flown by a mix of the two: at each rollout of ``algo.n_steps`` steps, every
+  world is flown by the teacher with probability ``beta`` and by the policy otherwise,
+  ``beta`` falling linearly from 1 to 0 over the first ``teacher_share_span`` of the
+  phase (Ross et al. 2011, DAgger: the policy is taught in the states its own mistakes
+  lead to, not only on the teacher's paths);
+- the teacher sees every observation of every world whoever flies it (its memory --
+  odometry, neighbour velocity estimates -- stays its own), and its action for every
+  agent is the label;
+- after each rollout the policy's mean action is regressed onto the labels (mean squared
+  error) over a buffer of the most recent samples, observations normalized by the
+  training's running statistics.
+
+The phase drives the training's callbacks as PPO does (evaluations, checkpoints, the
+wall-clock limit, the progress bar), so its evaluations compete for ``best/`` with
+PPO's. PPO then goes on from the imitated policy; for the first ``critic_warmup``
+agent-steps the actor is frozen (:class:`FrozenActor`) so that the value function,
+untrained so far, learns the imitated policy's values before the policy gradient moves
+the actor.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+if TYPE_CHECKING:
+    from swarmkit.apps.train import ImitationParams
+
+
+def build_teacher(params: ImitationParams, env: Any) -> Any:
+    """The teacher controller on the raw (unnormalized) training env."""
+    from swarmkit.core.errors import ConfigError
+    from swarmkit.core.registry import CONTROLLERS
+
+    try:
+        CONTROLLERS.get(params.teacher)
+    except ConfigError as exc:
+        raise ConfigError(f"train.imitation.teacher={params.teacher}: {exc}") from None
+    return CONTROLLERS.build(
+        params.teacher, params.teacher_params, "train.imitation.teacher_params", env=env
+    )
+
+
+def actor_parameters(policy: Any) -> list:
+    """The parameters of the actor alone: its hidden layers, mean head and log std."""
+    params = list(policy.mlp_extractor.policy_net.parameters())
+    params += list(policy.action_net.parameters())
+    if hasattr(policy, "log_std"):
+        params.append(policy.log_std)
+    return params
+
+
+class Samples:
+    """A ring buffer of raw observations and the teacher's actions for them."""
+
+    def __init__(self, capacity: int, obs_dim: int, action_dim: int) -> None:
+        self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
+        self.actions = np.zeros((capacity, action_dim), dtype=np.float32)
+        self.capacity = capacity
+        self.size = 0
+        self.next = 0
+
+    def add(self, obs: np.ndarray, actions: np.ndarray) -> None:
+        n = len(obs)
+        idx = (self.next + np.arange(n)) % self.capacity
+        self.obs[idx] = obs
+        self.actions[idx] = actions
+        self.next = int((self.next + n) % self.capacity)
+        self.size = min(self.size + n, self.capacity)
+
+    def sample(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        idx = rng.integers(0, self.size, size=min(n, self.size))
+        return self.obs[idx], self.actions[idx]
+
+
+def imitate(
+    model: Any,
+    params: ImitationParams,
+    n_steps: int,
+    callback: Any,
+    seed: int,
+) -> bool:
+    """Run the imitation phase on ``model`` (set up by ``model._setup_learn``).
+
+    ``callback`` is the training's callback list, already started. Returns False when a
+    callback stopped training (the wall-clock limit, ``stop_success``).
+    """
+    import torch
+
+    from swarmkit.apps.callbacks import swarm_env
+
+    venv = model.get_env()
+    env = swarm_env(venv)
+    teacher = build_teacher(params, env)
+    policy = model.policy
+    optimizer = torch.optim.Adam(actor_parameters(policy), lr=params.learning_rate)
+    samples = Samples(params.buffer, env.observation_space.shape[0], env.action_space.shape[0])
+    rng = np.random.default_rng(seed)
+    W, A = env.n_worlds, env.n_agents
+    normalizes = hasattr(venv, "normalize_obs")
+    raw = venv.get_original_obs() if normalizes else model._last_obs
+    obs = model._last_obs
+    dones = np.zeros(env.num_envs, dtype=bool)
+    while model.num_timesteps < params.steps:
+        share = params.teacher_share(model.num_timesteps)
+        by_teacher = np.repeat(rng.random(W) < share, A)
+        callback.on_rollout_start()
+        for _ in range(n_steps):
+            labels = np.clip(teacher.act(raw), -1.0, 1.0)
+            samples.add(raw, labels)
+            own = model.predict(obs, deterministic=True)[0]
+            actions = np.where(by_teacher[:, None], labels, own)
+            obs, _, dones, infos = venv.step(actions)
+            raw = venv.get_original_obs() if normalizes else obs
+            model.num_timesteps += env.num_envs
+            model._update_info_buffer(infos, dones)
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+        callback.on_rollout_end()
+        losses = []
+        policy.set_training_mode(True)
+        for _ in range(params.updates):
+            batch_obs, batch_actions = samples.sample(rng, params.batch_size)
+            if normalizes:
+                batch_obs = venv.normalize_obs(batch_obs)
+            obs_t = torch.as_tensor(batch_obs, dtype=torch.float32, device=policy.device)
+            target = torch.as_tensor(batch_actions, dtype=torch.float32, device=policy.device)
+            mean = policy.get_distribution(obs_t).distribution.mean
+            loss = torch.nn.functional.mse_loss(mean, target)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+        policy.set_training_mode(False)
+        model.logger.record("imitation/loss", float(np.mean(losses)))
+        model.logger.record("imitation/teacher_share", share)
+        model.logger.record("imitation/samples", samples.size)
+        model.logger.dump(step=model.num_timesteps)
+    # PPO's first rollout goes on from here.
+    model._last_obs = obs
+    model._last_episode_starts = dones
+    if normalizes:
+        model._last_original_obs = raw
+    return True
+
+
+class FrozenActor(BaseCallback):
+    """Keeps the actor's parameters out of PPO's updates from ``since`` to ``until`` agent-steps.
+
+    The imitated actor is good and the value function knows nothing yet: policy
+    gradients from its advantages would first undo what was imitated. The imitation
+    phase before ``since`` trains the actor itself and is left alone.
+    """
+
+    def __init__(self, since: int, until: int) -> None:
+        super().__init__()
+        self.since, self.until = int(since), int(until)
+        self.trainable = True
+
+    def _on_training_start(self) -> None:
+        self._set(not (self.since <= self.num_timesteps < self.until))
+
+    def _set(self, trainable: bool) -> None:
+        self.trainable = trainable
+        for p in actor_parameters(self.model.policy):
+            p.requires_grad_(trainable)
+
+    def _on_step(self) -> bool:
+        if not self.trainable and self.num_timesteps >= self.until:
+            self._set(True)
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.logger.record("imitation/actor_frozen", float(not self.trainable))

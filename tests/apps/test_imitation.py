@@ -1,0 +1,115 @@
+"""``train.imitation``: a controller teaches the policy before PPO goes on from it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from swarmkit.apps.train import ImitationParams
+from tests.apps.test_train import TINY, _run_dir
+from tests.cli import swarmkit
+
+# The tiny quickstart run (8 worlds x 2 agents: 16 samples a step, 512 a rollout), first
+# 8192 steps of imitating the waypoint controller, then 4096 of PPO with the actor frozen.
+IMITATE = [
+    *(a for a in TINY if not a.startswith("train.total_timesteps")),
+    "train.total_timesteps=12288",
+    "train.eval_every=4096",
+    "train.imitation={teacher:waypoint,steps:8192,critic_warmup:8192,batch_size:256,"
+    "buffer:4096,updates:16,learning_rate:0.003}",
+]
+
+
+def test_the_teachers_share_of_worlds_falls_linearly_over_its_span():
+    p = ImitationParams(teacher="boids", steps=1000, teacher_share_span=0.5)
+    # Span 500 steps: 1 at the start, 0.5 at 250, 0 from 500 on.
+    assert [p.teacher_share(n) for n in (0, 250, 500, 900)] == [1.0, 0.5, 0.0, 0.0]
+    assert ImitationParams(teacher="boids", teacher_share_span=0.0).teacher_share(0) == 0.0
+
+
+@pytest.fixture(scope="module")
+def imitated_run(tmp_path_factory):
+    out = swarmkit("train", *IMITATE, cwd=tmp_path_factory.mktemp("imitate"))
+    assert out.returncode == 0, out.stderr[-3000:]
+    return _run_dir(out)
+
+
+def _policy(folder):
+    from stable_baselines3 import PPO
+
+    return PPO.load(str(folder / "model.zip"), device="cpu").policy
+
+
+def test_the_imitated_policy_acts_as_its_teacher(imitated_run):
+    """On the teacher's own flights the policy's actions lie close to the teacher's."""
+    import pickle
+
+    from swarmkit.controllers.waypoint import WaypointController
+    from swarmkit.core.env import make_env
+
+    env = make_env(IMITATE[:3])  # the quickstart at the tiny run's 8 worlds of 2 agents
+    teacher = WaypointController(WaypointController.Params(), env=env)
+    policy = _policy(imitated_run / "imitated")
+    with open(imitated_run / "imitated" / "vecnormalize.pkl", "rb") as f:
+        stats = pickle.load(f)
+    obs = env.reset()
+    labels, own = [], []
+    for _ in range(200):
+        action = np.clip(teacher.act(obs), -1, 1)
+        with torch.no_grad():
+            mean = policy.predict(stats.normalize_obs(obs), deterministic=True)[0]
+        labels.append(action)
+        own.append(mean)
+        obs, _, _ = env.step_arrays(action)
+    labels, own = np.concatenate(labels), np.concatenate(own)
+    error = float(np.mean((own - labels) ** 2))
+    # An untrained policy's mean is ~0: its error is the labels' mean square (a few
+    # 1e-3: the line flight needs little more than thrust). The imitated one must leave
+    # under a tenth of it (a run gave 8e-5 against 2.5e-3).
+    untrained = float(np.mean(labels**2))
+    assert untrained > 1e-3
+    assert error < 0.1 * untrained, (error, untrained)
+
+
+def test_ppo_after_imitation_trains_the_critic_with_the_actor_frozen(imitated_run):
+    """Within critic_warmup the actor PPO ends with is the imitated one, to the bit.
+
+    (Its actions still move: the observation statistics go on updating.)
+    """
+    from swarmkit.apps.imitation import actor_parameters
+
+    imitated, final = _policy(imitated_run / "imitated"), _policy(imitated_run / "final")
+    for a, b in zip(actor_parameters(imitated), actor_parameters(final), strict=True):
+        assert torch.equal(a, b)
+    critic = zip(imitated.value_net.parameters(), final.value_net.parameters(), strict=True)
+    assert any(not torch.equal(a, b) for a, b in critic)
+    # Both phases counted in one step count, evaluated in one history.
+    from stable_baselines3 import PPO
+
+    assert PPO.load(str(imitated_run / "final" / "model.zip")).num_timesteps == 12288
+    steps = [line for line in (imitated_run / "eval_history.jsonl").read_text().splitlines()]
+    assert len(steps) == 3  # train.eval_every=4096 over 12288 steps
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            "train.imitation={teacher:nobody,steps:1024}",
+            "train.imitation.teacher=nobody: unknown controller plugin 'nobody'",
+        ),
+        (
+            "train.imitation={teacher:boids,steps:100000}",
+            "train.imitation.steps=100000: its steps must fit in total_timesteps=2048",
+        ),
+        (
+            "train.imitation={teacher:boids,steps:1024,teacher_params:{cruise_speed:-1}}",
+            "train.imitation.teacher_params.cruise_speed=-1",
+        ),
+    ],
+)
+def test_a_bad_imitation_is_refused_in_one_line(tmp_path, override, message):
+    out = swarmkit("train", *TINY, override, cwd=tmp_path)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
