@@ -13,6 +13,10 @@ from typing import ClassVar
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from swarmkit.core.errors import ConfigError
 
@@ -179,6 +183,49 @@ def first_row_from(columns, x):
         else:
             hi = mid
     return lo
+
+
+@intrinsic
+def _prefetch(typingctx, array, index):
+    """Ask the CPU to bring ``array.flat[index]`` into its second-level cache (a hint: no
+    load, no fault, nothing changes if it is ignored)."""
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        ptr = builder.gep(data, [args[1]])
+        if getattr(ptr.type, "is_opaque", False):
+            name = "llvm.prefetch.p0"
+        else:  # typed pointers (older LLVM)
+            ptr = builder.bitcast(ptr, ir.IntType(8).as_pointer())
+            name = "llvm.prefetch.p0i8"
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [ptr.type, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, name)
+        # read, locality 2 (L2 and up: a layout is too large for L1 next to its own), data
+        builder.call(fn, [ptr, i32(0), i32(2), i32(1)])
+        return context.get_dummy_value()
+
+    return types.void(array, types.intp), codegen
+
+
+# At most this many cache lines (64 B) of a layout are prefetched: 16 kB, a quarter of
+# the second-level cache of a small core, so a layout of thousands of columns does not
+# evict what the current world reads.
+_PREFETCH_LINES = 256
+
+
+@nb.njit(cache=True, inline="always")
+def prefetch_layout(columns, g):
+    """Prefetch the rows of layout ``g`` of ``columns`` (L, C, 5), up to 16 kB of them.
+
+    Per-world layouts (4096 of 100 columns: 16 MB) do not stay in the caches from one
+    step to the next, and a kernel that reads one world's columns after the other waits
+    for each world's first rows; prefetched a couple of worlds ahead, they are there.
+    """
+    per = columns.shape[1] * columns.shape[2]
+    base = g * per
+    for offset in range(0, min(per, _PREFETCH_LINES * 8), 8):  # 8 float64 a line
+        _prefetch(columns, base + offset)
 
 
 @nb.njit(cache=True, inline="always")

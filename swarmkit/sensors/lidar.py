@@ -22,7 +22,7 @@ import numpy as np
 from swarmkit.core.errors import ConfigError, require
 from swarmkit.core.registry import SENSORS
 from swarmkit.core.sensor import NO_NOISE3, Component, Sensor
-from swarmkit.core.world import Esdf, World, WorldBatch, first_row_from
+from swarmkit.core.world import Esdf, World, WorldBatch, first_row_from, prefetch_layout
 from swarmkit.sensors.base import (
     neighbour_count,
     neighbour_velocities,
@@ -1099,7 +1099,9 @@ def _intersect_columns(
     tracer does; a NaN position or heading reads NaN.
     """
     n = cos_k.shape[0]
-    step = 2.0 * np.pi / n
+    # Rays per radian: a product instead of two divisions per column. The bound below is
+    # widened by 1e-3 rad, far beyond the rounding that this changes.
+    per_rad = n / (2.0 * np.pi)
     c, s = np.cos(yaw), np.sin(yaw)
     for r in range(n):
         row[r] = max_range
@@ -1138,8 +1140,8 @@ def _intersect_columns(
         # by far more than the bearing's error.
         half = (x * (1.0 + 0.3 * x * x) if x < 0.7 else 0.5 * np.pi) + 1e-3
         # Rays k with |k step - bearing| <= half; bearing - half > -pi, so +n floors.
-        lo = int((bearing - half) / step + n + 1.0) - n
-        hi = int((bearing + half) / step)
+        lo = int((bearing - half) * per_rad + n + 1.0) - n
+        hi = int((bearing + half) * per_rad)
         for k in range(lo, hi + 1):
             r = k + n if k < 0 else (k - n if k >= n else k)
             b = dx * dir_x[r] + dy * dir_y[r]
@@ -1164,16 +1166,20 @@ def _bearing(dx, dy):
         a = 0.5 * np.pi - a
     if dx < 0.0:
         a = np.pi - a
-    return -a if dy < 0.0 else a
+    # The sign as a product, not a branch: below y or above is a coin toss for the columns
+    # of a layout per world, and a mispredicted branch per column costs more than this.
+    return a * (1.0 - 2.0 * np.float64(dy < 0.0))
 
 
 @nb.njit(cache=True, parallel=True)
 def _column_scan_kernel(columns, max_radius, layout, state, cos_k, sin_k, max_range, scan):
     """Every agent's scan, ``scan`` (W, A, n_rays) m, from the exact hits with the columns
     (L, C, 5) of each world's layout ``layout[w]``, each layout's rows sorted by x and no
-    radius above its ``max_radius`` (L,)."""
-    n_agents = state.shape[1]
-    total = state.shape[0] * n_agents
+    radius above its ``max_radius`` (L,). With a layout per world, the first agent of a
+    world prefetches the layout of the world two ahead: per-world layouts are too many to
+    stay in the caches between steps."""
+    n_worlds, n_agents = state.shape[0], state.shape[1]
+    total = n_worlds * n_agents
     n = cos_k.shape[0]
     for chunk in nb.prange((total + _AGENTS_PER_CHUNK - 1) // _AGENTS_PER_CHUNK):
         dir_x = np.empty(n)
@@ -1181,8 +1187,10 @@ def _column_scan_kernel(columns, max_radius, layout, state, cos_k, sin_k, max_ra
         for k in range(chunk * _AGENTS_PER_CHUNK, min((chunk + 1) * _AGENTS_PER_CHUNK, total)):
             w = k // n_agents
             a = k - w * n_agents
-            yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
             g = layout[w]
+            if a == 0 and w + 2 < n_worlds and layout[w + 2] != g:
+                prefetch_layout(columns, layout[w + 2])
+            yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
             _intersect_columns(
                 columns[g], max_radius[g], state[w, a, 0], state[w, a, 1], state[w, a, 2],
                 yaw, cos_k, sin_k, max_range, scan[w, a], dir_x, dir_y,
