@@ -1139,7 +1139,7 @@ def _intersect_columns(
         # An upper bound of asin(x) (x (1 + 0.3 x^2) >= asin x up to x = 0.7), widened
         # by far more than the bearing's error.
         half = (x * (1.0 + 0.3 * x * x) if x < 0.7 else 0.5 * np.pi) + 1e-3
-        # Rays k with |k step - bearing| <= half; bearing - half > -pi, so +n floors.
+        # Rays k with |2 pi k / n - bearing| <= half; bearing - half > -pi, so +n floors.
         lo = int((bearing - half) * per_rad + n + 1.0) - n
         hi = int((bearing + half) * per_rad)
         for k in range(lo, hi + 1):
@@ -1166,8 +1166,8 @@ def _bearing(dx, dy):
         a = 0.5 * np.pi - a
     if dx < 0.0:
         a = np.pi - a
-    # The sign as a product, not a branch: below y or above is a coin toss for the columns
-    # of a layout per world, and a mispredicted branch per column costs more than this.
+    # The sign as a product, not a branch: whether a column lies to the right or the left
+    # is a coin toss from column to column of a layout per world (-0.0 keeps a, as before).
     return a * (1.0 - 2.0 * np.float64(dy < 0.0))
 
 
