@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from swarmkit.core.world import obstacle_distance
+from swarmkit.core.world import obstacle_distance, prefetch_ahead
 
 # End reasons of a world's episode, shared with the env's infos and evaluation.
 RUNNING = 0
@@ -55,6 +55,8 @@ def episode_kernel(
     n_waypoints,  # (W,) waypoints in use per world
     wp_index,  # (W, A) int64, next waypoint of each agent; updated in place
     layout,  # (W,) int64 each world's layout row
+    packed,  # (L, 3, C) each layout's x, y, radius rows (WorldBatch.packed)
+    zspan,  # (L, 2) the heights each layout's columns share, NaN: read from columns
     columns,  # (L, C, 5) each layout's columns, sorted by x where there are no grids
     max_radius,  # (L,) largest column radius of each layout, m
     grids,  # (L, nx, ny, nz) each layout's ESDF, or (0, 2, 2, 2) for exact columns
@@ -79,6 +81,7 @@ def episode_kernel(
 ):
     n_worlds, n_agents = wp_index.shape
     for w in nb.prange(n_worlds):
+        prefetch_ahead(layout, packed, grids, w)
         n_wp = n_waypoints[w]
         lo = bounds_lo[layout[w]]
         hi = bounds_hi[layout[w]]
@@ -115,7 +118,8 @@ def episode_kernel(
             y = state[w, a, 1]
             z = state[w, a, 2]
             dist = obstacle_distance(
-                layout, columns, max_radius, grids, grid_origin, grid_spacing, w, x, y, z
+                layout, packed, zspan, columns, max_radius, grids, grid_origin, grid_spacing,
+                w, x, y, z,
             )
             esdf[w, a] = dist
             collided[w, a] = 0

@@ -27,7 +27,7 @@ from swarmkit.core.procedural import (
 )
 from swarmkit.core.procedural import draw_tracks as track_kernel
 from swarmkit.core.registry import make_params
-from swarmkit.core.world import World, WorldBatch, sort_layouts
+from swarmkit.core.world import World, WorldBatch, packed_columns, sort_layouts
 
 _NO_GRIDS = np.zeros((0, 2, 2, 2), dtype=np.float32)
 # The WorldBatch arrays that make up the worlds' tracks.
@@ -127,11 +127,14 @@ class Scene:
             lo, hi = world.bounds_lo[None].copy(), world.bounds_hi[None].copy()
         origin = world.esdf.origin
         spacing = world.esdf.spacing
+        packed, zspan = packed_columns(columns)
         self.batch = WorldBatch(
             layout=layout_of,
             columns=columns,
             n_columns=n_columns,
             max_radius=columns[:, :, 2].max(axis=1, initial=0.0),
+            packed=packed,
+            zspan=zspan,
             grids=grids,
             grid_origin=np.ascontiguousarray(origin, dtype=np.float64),
             grid_spacing=float(spacing),
@@ -240,13 +243,14 @@ class Scene:
         """Layouts of their own for ``worlds`` from ``seeds``, kept clear of their tracks.
 
         The world plugin draws them; they are then sorted by x, with each one's largest
-        radius noted: exact obstacle distances walk the columns outward in x
-        (:func:`~swarmkit.core.world.sorted_column_distance`).
+        radius noted, and packed: exact obstacle distances walk the columns outward in x
+        (:func:`~swarmkit.core.world.sorted_column_distance`), and they and the LiDAR's
+        column tracer read the packed copy (``WorldBatch.packed``).
         """
         b = self.batch
         b.layout_seed[worlds] = seeds
         self.world.draw_layouts(b, worlds, seeds)
-        sort_layouts(b.columns, b.layout[worlds], b.max_radius)
+        sort_layouts(b.columns, b.layout[worlds], b.max_radius, b.packed, b.zspan)
 
     def track_arrays(self, worlds: np.ndarray) -> dict[str, np.ndarray]:
         """Copies of the tracks of ``worlds``, for :meth:`restore`."""

@@ -363,6 +363,8 @@ class Simulation:
             b.n_waypoints,
             self.wp_index,
             b.layout,
+            b.packed,
+            b.zspan,
             b.columns,
             b.max_radius,
             b.grids,

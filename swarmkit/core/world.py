@@ -172,13 +172,13 @@ _SKIP_SLACK = 1e-9
 
 
 @nb.njit(cache=True, inline="always")
-def first_row_from(columns, x):
-    """The first row of ``columns`` sorted by x whose x is not below ``x`` (binary search;
-    the row count when there is none)."""
-    lo, hi = 0, columns.shape[0]
+def first_row_from(xs, x):
+    """The first index of ``xs`` (a layout's x, sorted) whose value is not below ``x``
+    (binary search; the length when there is none)."""
+    lo, hi = 0, xs.shape[0]
     while lo < hi:
         mid = (lo + hi) // 2
-        if columns[mid, 0] < x:
+        if xs[mid] < x:
             lo = mid + 1
         else:
             hi = mid
@@ -216,11 +216,12 @@ _PREFETCH_LINES = 256
 
 @nb.njit(cache=True, inline="always")
 def prefetch_layout(columns, g):
-    """Prefetch the rows of layout ``g`` of ``columns`` (L, C, 5), up to 16 kB of them.
+    """Prefetch layout ``g`` of ``columns`` (L, ., .), e.g. the packed columns (L, 3, C),
+    up to 16 kB of it.
 
-    Per-world layouts (4096 of 100 columns: 16 MB) do not stay in the caches from one
-    step to the next, and a kernel that reads one world's columns after the other waits
-    for each world's first rows; prefetched a couple of worlds ahead, they are there.
+    Per-world layouts (4096 of 100 columns: 10 MB packed) do not stay in the caches from
+    one step to the next, and a kernel that reads one world's columns after the other
+    waits for each world's first rows; prefetched a couple of worlds ahead, they are there.
     """
     per = columns.shape[1] * columns.shape[2]
     base = g * per
@@ -235,9 +236,10 @@ def sorted_column_distance(columns, max_radius, x, y, z):
     walk stops once the gap less ``max_radius`` (no row's radius is larger) exceeds the
     nearest distance found, since every column beyond is farther. A visited column is
     skipped without a square root when its centre is too far across to be nearer.
+    :func:`packed_column_distance` is the same walk over a packed layout.
     """
     n = columns.shape[0]
-    lo = first_row_from(columns, x)
+    lo = first_row_from(columns[:, 0], x)
     best = np.inf
     left, right = lo - 1, lo
     while left >= 0 or right < n:
@@ -258,6 +260,45 @@ def sorted_column_distance(columns, max_radius, x, y, z):
         if reach > 0.0 and dx * dx + dy * dy >= reach * reach:
             continue
         d = _cylinder_distance(columns, c, x, y, z)
+        if d < best:
+            best = d
+    return best
+
+
+@nb.njit(cache=True, inline="always")
+def packed_column_distance(packed, zspan, max_radius, x, y, z):
+    """:func:`sorted_column_distance` of a packed layout whose columns share one height
+    range: ``packed`` (3, C) its x, y and radius rows sorted by x, ``zspan`` (2,) their
+    z_min and z_max (:func:`pack_layout`). The same walk and the same arithmetic, term
+    for term, so the same value, from 24 B a column instead of 40."""
+    xs, ys, rs = packed[0], packed[1], packed[2]
+    n = xs.shape[0]
+    lo = first_row_from(xs, x)
+    dz = max(zspan[0] - z, z - zspan[1])  # every column's, as _cylinder_distance has it
+    best = np.inf
+    left, right = lo - 1, lo
+    while left >= 0 or right < n:
+        if right >= n or (left >= 0 and x - xs[left] <= xs[right] - x):
+            c = left
+            gap = x - xs[left]
+            left -= 1
+        else:
+            c = right
+            gap = xs[right] - x
+            right += 1
+        if gap - max_radius > best + _SKIP_SLACK:
+            break
+        rad = rs[c]
+        reach = best + rad + _SKIP_SLACK
+        dx = x - xs[c]
+        dy = y - ys[c]
+        if reach > 0.0 and dx * dx + dy * dy >= reach * reach:
+            continue
+        dr = np.sqrt((x - xs[c]) ** 2 + (y - ys[c]) ** 2) - rad
+        if dr > 0.0 or dz > 0.0:
+            d = np.sqrt(max(dr, 0.0) ** 2 + max(dz, 0.0) ** 2)
+        else:
+            d = max(dr, dz)
         if d < best:
             best = d
     return best
@@ -404,6 +445,11 @@ class WorldBatch:
     columns: np.ndarray
     n_columns: np.ndarray  # (L,) int64, columns in use per layout
     max_radius: np.ndarray  # (L,) largest column radius per layout, m
+    # What the exact distance and the LiDAR's column tracer read of ``columns``, made
+    # with them (:func:`pack_layout`): (L, 3, C) each layout's x, y and radius rows, and
+    # (L, 2) the z_min and z_max its columns share (NaN when they differ).
+    packed: np.ndarray
+    zspan: np.ndarray
     grids: np.ndarray  # (L, nx, ny, nz) float32 ESDF per layout, m; (0, 2, 2, 2): exact columns
     grid_origin: np.ndarray  # (3,) m, node (0, 0, 0) of every grid
     grid_spacing: float  # m
@@ -430,8 +476,8 @@ class WorldBatch:
         pts = np.ascontiguousarray(points, dtype=np.float64)
         out = np.empty(pts.shape[:2])
         _batch_distance(
-            self.layout, self.columns, self.max_radius, self.grids, self.grid_origin,
-            self.grid_spacing, np.asarray(worlds, dtype=np.int64), pts, out,
+            self.layout, self.packed, self.zspan, self.columns, self.max_radius, self.grids,
+            self.grid_origin, self.grid_spacing, np.asarray(worlds, dtype=np.int64), pts, out,
         )  # fmt: skip
         return out
 
@@ -459,11 +505,48 @@ class WorldBatch:
         return Track(name, waypoints, self.starts[w].copy(), float(self.start_yaw[w]))
 
 
+@nb.njit(cache=True, inline="always")
+def pack_layout(columns, g, packed, zspan):
+    """Layout ``g`` of ``columns`` (L, C, 5) into ``packed`` (L, 3, C), its x, y and
+    radius rows, and ``zspan`` (L, 2), the z_min and z_max of all its rows, NaN when they
+    are not all the same: what the exact distance and the column tracer read, 24 B a
+    column instead of 40, and the height test once per point instead of once per column
+    (every layout drawn per world spans one height range)."""
+    n = columns.shape[1]
+    flat = True
+    z0, z1 = (columns[g, 0, 3], columns[g, 0, 4]) if n > 0 else (0.0, 0.0)
+    for i in range(n):
+        packed[g, 0, i] = columns[g, i, 0]
+        packed[g, 1, i] = columns[g, i, 1]
+        packed[g, 2, i] = columns[g, i, 2]
+        if columns[g, i, 3] != z0 or columns[g, i, 4] != z1:
+            flat = False
+    zspan[g, 0] = z0 if flat else np.nan
+    zspan[g, 1] = z1 if flat else np.nan
+
+
 @nb.njit(cache=True, parallel=True)
-def sort_layouts(columns, rows, max_radius):
-    """Sort the columns of layouts ``rows`` by x in place and write each one's largest
-    radius into ``max_radius``: what :func:`sorted_column_distance` reads. (Rows of equal
-    x are the parked, identical ones, so the order among them does not matter.)"""
+def pack_layouts(columns, rows, packed, zspan):
+    """:func:`pack_layout` of layouts ``rows``."""
+    for j in nb.prange(rows.shape[0]):
+        pack_layout(columns, rows[j], packed, zspan)
+
+
+def packed_columns(columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``packed`` and ``zspan`` (see :class:`WorldBatch`) of every layout of ``columns``
+    (L, C, 5), sorted by x."""
+    L, C = columns.shape[0], columns.shape[1]
+    packed, zspan = np.empty((L, 3, C)), np.empty((L, 2))
+    pack_layouts(columns, np.arange(L, dtype=np.int64), packed, zspan)
+    return packed, zspan
+
+
+@nb.njit(cache=True, parallel=True)
+def sort_layouts(columns, rows, max_radius, packed, zspan):
+    """Sort the columns of layouts ``rows`` by x in place, write each one's largest
+    radius into ``max_radius`` and pack it (:func:`pack_layout`): what
+    :func:`sorted_column_distance` reads. (Rows of equal x are the parked, identical
+    ones, so the order among them does not matter.)"""
     n_cols = columns.shape[1]
     for j in nb.prange(rows.shape[0]):
         cols = columns[rows[j]]
@@ -476,23 +559,41 @@ def sort_layouts(columns, rows, max_radius):
             largest = max(largest, scratch[i, 2])
         cols[:] = scratch
         max_radius[rows[j]] = largest
+        pack_layout(columns, rows[j], packed, zspan)
 
 
 @nb.njit(cache=True, inline="always")
-def obstacle_distance(layout, columns, max_radius, grids, origin, spacing, w, x, y, z):
+def obstacle_distance(
+    layout, packed, zspan, columns, max_radius, grids, origin, spacing, w, x, y, z
+):
     """Signed distance of a point of world ``w`` to its obstacles, m: trilinear in its
-    layout's grid when there are grids, else exact to its columns (sorted by x)."""
+    layout's grid when there are grids, else exact to its columns (sorted by x), read
+    packed when they share one height range."""
     g = layout[w]
     if grids.shape[0] > 0:
         return esdf_point(grids[g], origin, spacing, x, y, z)
-    return sorted_column_distance(columns[g], max_radius[g], x, y, z)
+    if np.isnan(zspan[g, 0]):
+        return sorted_column_distance(columns[g], max_radius[g], x, y, z)
+    return packed_column_distance(packed[g], zspan[g], max_radius[g], x, y, z)
+
+
+@nb.njit(cache=True, inline="always")
+def prefetch_ahead(layout, packed, grids, w):
+    """With exact distances from a layout per world, prefetch the packed layout of world
+    ``w + 2`` (:func:`prefetch_layout`): a kernel that walks the worlds in order then
+    finds each world's columns in the caches instead of waiting for the binary search's
+    chain of misses."""
+    if grids.shape[0] == 0 and w + 2 < layout.shape[0] and layout[w + 2] != layout[w]:
+        prefetch_layout(packed, layout[w + 2])
 
 
 @nb.njit(cache=True, parallel=True)
-def _batch_distance(layout, columns, max_radius, grids, origin, spacing, worlds, points, out):
+def _batch_distance(
+    layout, packed, zspan, columns, max_radius, grids, origin, spacing, worlds, points, out
+):
     for j in nb.prange(worlds.shape[0]):
         for i in range(points.shape[1]):
             out[j, i] = obstacle_distance(
-                layout, columns, max_radius, grids, origin, spacing, worlds[j],
-                points[j, i, 0], points[j, i, 1], points[j, i, 2],
+                layout, packed, zspan, columns, max_radius, grids, origin, spacing,
+                worlds[j], points[j, i, 0], points[j, i, 1], points[j, i, 2],
             )  # fmt: skip

@@ -22,7 +22,14 @@ import numpy as np
 from swarmkit.core.errors import ConfigError, require
 from swarmkit.core.registry import SENSORS
 from swarmkit.core.sensor import NO_NOISE3, Component, Sensor
-from swarmkit.core.world import Esdf, World, WorldBatch, first_row_from, prefetch_layout
+from swarmkit.core.world import (
+    Esdf,
+    World,
+    WorldBatch,
+    first_row_from,
+    packed_columns,
+    prefetch_layout,
+)
 from swarmkit.sensors.base import (
     neighbour_count,
     neighbour_velocities,
@@ -215,6 +222,7 @@ class Lidar(Sensor):
                 )
             # A base layout of no columns still draws columns per world: intersect those.
             self._columns, self._max_radius = np.zeros((1, 0, 5)), np.zeros(1)
+            self._packed = packed_columns(self._columns)
         super().bind(batch)
         # One grid per map of a bank, made once: the tracer keeps what it derives from a
         # grid per grid object.
@@ -231,6 +239,7 @@ class Lidar(Sensor):
         _ray_grid(world.esdf.values)  # decide once whether rays read one layer or all
         self._columns = _ray_columns(world, self.params.tracer)
         self._max_radius = _max_radius(self._columns)
+        self._packed = None if self._columns is None else packed_columns(self._columns)
 
     def observe(
         self,
@@ -251,15 +260,16 @@ class Lidar(Sensor):
             )
         nb_noise = self.neighbour_noise(rng, n_worlds, p.neighbour_noise_std)
         full = p.full_scan or p.range_noise_std > 0.0  # noise applies to every true range
-        columns, max_radius = self._columns, self._max_radius
+        columns, max_radius, packed = self._columns, self._max_radius, self._packed
         batch = self.worlds
         if batch is not None and batch.per_world and columns is not None:
             columns, max_radius = batch.columns, batch.max_radius
+            packed = batch.packed, batch.zspan
         if batch is not None and batch.per_world and columns is None:
             self._scan_bank(state, full)
         else:
             layout = self.layout_rows(n_worlds)
-            self._scan(self.world, columns, layout, state, full, self.scan, max_radius)
+            self._scan(self.world, columns, layout, state, full, self.scan, max_radius, packed)
         _lidar_kernel(
             state,
             waypoint,
@@ -280,11 +290,13 @@ class Lidar(Sensor):
             self.sector_points,
         )
 
-    def _scan(self, world, columns, layout, state, full, scan, max_radius=None) -> None:
+    def _scan(
+        self, world, columns, layout, state, full, scan, max_radius=None, packed=None
+    ) -> None:
         p = self.params
         _scan_rays(
             world, columns, layout, state, self._cos, self._sin, p.n_sectors, p.max_range,
-            p.surface_offset, p.hit_epsilon, p.max_steps, full, scan, max_radius,
+            p.surface_offset, p.hit_epsilon, p.max_steps, full, scan, max_radius, packed,
         )  # fmt: skip
 
     def _scan_bank(self, state: np.ndarray, full: bool) -> None:
@@ -367,16 +379,23 @@ def _cast(world, positions, yaw, n_rays, max_range, level, eps, max_steps, trace
 def _scan_rays(
     world, columns, layout, state, cos_k, sin_k, m, max_range, level, eps, max_steps, full, scan,
     max_radius=None,
+    packed=None,
 ) -> None:
     """Every agent's ranges into ``scan`` (W, A, n_rays): exact hits with ``columns``
     (L, C, 5), each layout sorted by x, world ``w`` seeing layout ``layout[w]``, when
     given, else sphere tracing through the ESDF. ``max_radius`` (L,) bounds each layout's
-    radii (default: computed from ``columns``). ``m`` sectors and ``full`` as in
-    :class:`Lidar`."""
+    radii, ``packed`` is the pair (packed, zspan) of ``columns`` (see
+    :class:`~swarmkit.core.world.WorldBatch`); both are made from ``columns`` when not
+    given. ``m`` sectors and ``full`` as in :class:`Lidar`."""
     if columns is not None:
         if max_radius is None:
             max_radius = _max_radius(columns)
-        _column_scan_kernel(columns, max_radius, layout, state, cos_k, sin_k, max_range, scan)
+        if packed is None:
+            packed = packed_columns(columns)
+        _column_scan_kernel(
+            packed[0], packed[1], columns, max_radius, layout, state, cos_k, sin_k, max_range,
+            scan,
+        )  # fmt: skip
         return
     esdf = world.esdf
     grid, kinks = _ray_fields(esdf.values)
@@ -1084,23 +1103,27 @@ def _lidar_kernel(
 
 @nb.njit(cache=True, inline="always")
 def _intersect_columns(
-    columns, max_radius, px, py, pz, yaw, cos_k, sin_k, max_range, row, dir_x, dir_y
-):
+    packed, zspan, columns, max_radius, px, py, pz, yaw, cos_k, sin_k, max_range, row,
+    dir_x, dir_y,
+):  # fmt: skip
     """Exact ranges of one agent's horizontal rays against vertical columns, into ``row``.
 
     A column [x, y, r, z_min, z_max] is seen at the agent's height pz when z_min <= pz <=
-    z_max. The columns are sorted by x and none has a radius above ``max_radius``: only
-    the rows whose x lies within ``max_range + max_radius`` of the agent's are read (a
-    binary search finds the first), and of those only the columns closer than
-    ``max_range`` + r are visited, and of each only the rays within a bound of its
-    angular half-width asin(r / D) of its bearing: every hit still passes the exact
-    ray-circle test, so the window, the approximate bearing and the bound only decide
-    which rays to test. An agent inside a column reads 0 on every ray, as the ESDF
-    tracer does; a NaN position or heading reads NaN.
+    z_max. A layout whose columns share one height range is read packed: ``packed`` (3,
+    C) its x, y and radius rows sorted by x, ``zspan`` (2,) that range, tested once;
+    else (``zspan`` NaN) ``columns`` (C, 5) is read, the same rows unpacked, with each
+    column's heights. None has a radius above ``max_radius``: only the rows whose x lies
+    within ``max_range + max_radius`` of the agent's are read (a binary search finds the
+    first), and of those only the columns closer than ``max_range`` + r are visited, and
+    of each only the rays within a bound of its angular half-width asin(r / D) of its
+    bearing: every hit still passes the exact ray-circle test, so the window, the
+    approximate bearing and the bound only decide which rays to test. An agent inside a
+    column reads 0 on every ray, as the ESDF tracer does; a NaN position or heading
+    reads NaN.
     """
     n = cos_k.shape[0]
-    # Rays per radian: a product instead of two divisions per column. The bound below is
-    # widened by 1e-3 rad, far beyond the rounding that this changes.
+    # Rays per radian: a product instead of two divisions per column. The bound in
+    # _hit_column is widened by 1e-3 rad, far beyond the rounding that this changes.
     per_rad = n / (2.0 * np.pi)
     c, s = np.cos(yaw), np.sin(yaw)
     for r in range(n):
@@ -1114,42 +1137,64 @@ def _intersect_columns(
     # The window of rows in reach along x: rows that lie farther in x alone cannot be.
     window = max_range + max_radius
     lo_x, hi_x = px - window, px + window
-    for j in range(first_row_from(columns, lo_x), columns.shape[0]):
-        if columns[j, 0] >= hi_x:
+    if np.isnan(zspan[0]):
+        for j in range(first_row_from(columns[:, 0], lo_x), columns.shape[0]):
+            if columns[j, 0] >= hi_x:
+                break
+            if pz < columns[j, 3] or pz > columns[j, 4]:
+                continue
+            dx = columns[j, 0] - px
+            dy = columns[j, 1] - py
+            if _hit_column(dx, dy, columns[j, 2], yaw, per_rad, max_range, row, dir_x, dir_y):
+                return
+        return
+    if pz < zspan[0] or pz > zspan[1]:
+        return  # above or below every column
+    xs, ys, rs = packed[0], packed[1], packed[2]
+    for j in range(first_row_from(xs, lo_x), xs.shape[0]):
+        if xs[j] >= hi_x:
             break
-        if pz < columns[j, 3] or pz > columns[j, 4]:
-            continue
-        dx = columns[j, 0] - px
-        dy = columns[j, 1] - py
-        rad = columns[j, 2]
-        d2 = dx * dx + dy * dy
-        reach = max_range + rad
-        if d2 >= reach * reach:
-            continue
-        c2 = d2 - rad * rad
-        if c2 <= 0.0:
-            for r in range(n):
-                row[r] = 0.0
+        dx = xs[j] - px
+        dy = ys[j] - py
+        if _hit_column(dx, dy, rs[j], yaw, per_rad, max_range, row, dir_x, dir_y):
             return
-        d = np.sqrt(d2)
-        bearing = _bearing(dx, dy) - yaw  # in (-2 pi, 2 pi): the heading is finite
-        if bearing < 0.0:
-            bearing += 2.0 * np.pi
-        x = rad / d
-        # An upper bound of asin(x) (x (1 + 0.3 x^2) >= asin x up to x = 0.7), widened
-        # by far more than the bearing's error.
-        half = (x * (1.0 + 0.3 * x * x) if x < 0.7 else 0.5 * np.pi) + 1e-3
-        # Rays k with |2 pi k / n - bearing| <= half; bearing - half > -pi, so +n floors.
-        lo = int((bearing - half) * per_rad + n + 1.0) - n
-        hi = int((bearing + half) * per_rad)
-        for k in range(lo, hi + 1):
-            r = k + n if k < 0 else (k - n if k >= n else k)
-            b = dx * dir_x[r] + dy * dir_y[r]
-            disc = b * b - c2
-            if b > 0.0 and disc >= 0.0:
-                t = b - np.sqrt(disc)
-                if t < row[r]:
-                    row[r] = t
+
+
+@nb.njit(cache=True, inline="always")
+def _hit_column(dx, dy, rad, yaw, per_rad, max_range, row, dir_x, dir_y):
+    """The hits with one column of radius ``rad`` at (dx, dy) from the agent, into
+    ``row`` (see :func:`_intersect_columns`, ``per_rad`` rays per radian); True when the
+    agent is inside it (every ray reads 0 and the scan is done)."""
+    n = row.shape[0]
+    d2 = dx * dx + dy * dy
+    reach = max_range + rad
+    if d2 >= reach * reach:
+        return False
+    c2 = d2 - rad * rad
+    if c2 <= 0.0:
+        for r in range(n):
+            row[r] = 0.0
+        return True
+    d = np.sqrt(d2)
+    bearing = _bearing(dx, dy) - yaw  # in (-2 pi, 2 pi): the heading is finite
+    if bearing < 0.0:
+        bearing += 2.0 * np.pi
+    x = rad / d
+    # An upper bound of asin(x) (x (1 + 0.3 x^2) >= asin x up to x = 0.7), widened by far
+    # more than the bearing's error.
+    half = (x * (1.0 + 0.3 * x * x) if x < 0.7 else 0.5 * np.pi) + 1e-3
+    # Rays k with |2 pi k / n - bearing| <= half; bearing - half > -pi, so +n floors.
+    lo = int((bearing - half) * per_rad + n + 1.0) - n
+    hi = int((bearing + half) * per_rad)
+    for k in range(lo, hi + 1):
+        r = k + n if k < 0 else (k - n if k >= n else k)
+        b = dx * dir_x[r] + dy * dir_y[r]
+        disc = b * b - c2
+        if b > 0.0 and disc >= 0.0:
+            t = b - np.sqrt(disc)
+            if t < row[r]:
+                row[r] = t
+    return False
 
 
 @nb.njit(cache=True, inline="always")
@@ -1172,12 +1217,15 @@ def _bearing(dx, dy):
 
 
 @nb.njit(cache=True, parallel=True)
-def _column_scan_kernel(columns, max_radius, layout, state, cos_k, sin_k, max_range, scan):
+def _column_scan_kernel(
+    packed, zspan, columns, max_radius, layout, state, cos_k, sin_k, max_range, scan
+):
     """Every agent's scan, ``scan`` (W, A, n_rays) m, from the exact hits with the columns
-    (L, C, 5) of each world's layout ``layout[w]``, each layout's rows sorted by x and no
-    radius above its ``max_radius`` (L,). With a layout per world, the first agent of a
-    world prefetches the layout of the world two ahead: per-world layouts are too many to
-    stay in the caches between steps."""
+    (L, C, 5) of each world's layout ``layout[w]``, each layout's rows sorted by x, read
+    packed (``packed`` (L, 3, C), ``zspan`` (L, 2): see :func:`_intersect_columns`), and
+    no radius above its ``max_radius`` (L,). With a layout per world, the first agent of
+    a world prefetches the packed layout of the world two ahead: per-world layouts are
+    too many to stay in the caches between steps."""
     n_worlds, n_agents = state.shape[0], state.shape[1]
     total = n_worlds * n_agents
     n = cos_k.shape[0]
@@ -1189,9 +1237,9 @@ def _column_scan_kernel(columns, max_radius, layout, state, cos_k, sin_k, max_ra
             a = k - w * n_agents
             g = layout[w]
             if a == 0 and w + 2 < n_worlds and layout[w + 2] != g:
-                prefetch_layout(columns, layout[w + 2])
+                prefetch_layout(packed, layout[w + 2])
             yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
             _intersect_columns(
-                columns[g], max_radius[g], state[w, a, 0], state[w, a, 1], state[w, a, 2],
-                yaw, cos_k, sin_k, max_range, scan[w, a], dir_x, dir_y,
+                packed[g], zspan[g], columns[g], max_radius[g], state[w, a, 0], state[w, a, 1],
+                state[w, a, 2], yaw, cos_k, sin_k, max_range, scan[w, a], dir_x, dir_y,
             )  # fmt: skip
