@@ -34,3 +34,11 @@ reward:
 train:
   total_timesteps: 60000000
   max_minutes: 60
+  # PPO alone learns no reactive avoidance here (3 to 7% in 60 min, docs/results.md): the
+  # policy first imitates boids for 40M steps (DAgger), then PPO goes on from it.
+  imitation:
+    teacher: boids
+    steps: 40000000
+    updates: 32
+    buffer: 4000000
+    teacher_share_span: 0.4
