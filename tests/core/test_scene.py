@@ -123,6 +123,30 @@ def test_drawn_layouts_are_sorted_and_their_distances_equal_every_column_bit_for
         assert np.array_equal(got[w], want), w
 
 
+def test_columns_of_different_heights_keep_their_exact_distances():
+    """A layout whose columns do not share one height range (no generator draws one
+    today) is read through its full rows, not the packed copy: still exact."""
+    from swarmkit.core.world import pack_layouts
+
+    env = swarmkit.make_env([*PER_WORLD, "env.n_worlds=16"])
+    b = env.worlds
+    rng = np.random.default_rng(5)
+    mixed = np.arange(0, 16, 2)  # every other world gets columns of mixed heights
+    for w in mixed:
+        n = len(b.world_columns(w))
+        b.columns[w, :n, 3] = rng.uniform(0.0, 1.0, n)  # z_min
+        b.columns[w, :n, 4] = rng.uniform(1.2, 3.0, n)  # z_max
+    pack_layouts(b.columns, np.arange(16, dtype=np.int64), b.packed, b.zspan)
+    assert np.isnan(b.zspan[mixed]).all() and not np.isnan(b.zspan[1::2]).any()
+    pts = rng.uniform(b.bounds_lo[0] - 1, b.bounds_hi[0] + 1, (16, 400, 3))
+    pts[..., 2] = rng.uniform(-0.5, 3.5, (16, 400))  # below, beside and above the columns
+    got = b.obstacle_distance(np.arange(16), pts)
+    for w in range(16):
+        want = np.empty(400)
+        column_sdf(np.ascontiguousarray(b.columns[w]), np.ascontiguousarray(pts[w]), want)
+        assert np.array_equal(got[w], want), w
+
+
 def test_ten_thousand_random_tracks_keep_their_clearance_and_bounds():
     """Tracks drawn around the thesis's fixed map (seed 0): starts and waypoint centres
     1 m from every column, starts 1 m inside the bounds, waypoint disks 1 m + radius."""
