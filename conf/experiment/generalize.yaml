@@ -34,11 +34,12 @@ reward:
 train:
   total_timesteps: 60000000
   max_minutes: 60
-  # PPO alone learns no reactive avoidance here (3 to 7% in 60 min, docs/results.md): the
-  # policy first imitates boids for 40M steps (DAgger), then PPO goes on from it.
+  # PPO alone learns no reactive avoidance here (3 to 7% in 60 min), and PPO after an
+  # imitated policy undoes it within 1M steps (docs/results.md): the whole budget imitates
+  # boids (DAgger), the teacher's share of worlds falling to 0 over the first 15M steps.
   imitation:
     teacher: boids
-    steps: 40000000
+    steps: 60000000
     updates: 32
     buffer: 4000000
-    teacher_share_span: 0.4
+    teacher_share_span: 0.25
