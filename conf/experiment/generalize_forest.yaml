@@ -32,3 +32,12 @@ reward:
 train:
   total_timesteps: 60000000
   max_minutes: 60
+  # PPO alone reaches 0 to 33% on the forest tracks; imitating boids (DAgger), 44 to 100%
+  # on eight of ten, and PPO after it undid it within 1M steps (docs/results.md): the whole
+  # budget imitates, the teacher's share of worlds falling to 0 over the first 8M steps.
+  imitation:
+    teacher: boids
+    steps: 60000000
+    updates: 32
+    buffer: 4000000
+    teacher_share_span: 0.133
