@@ -83,14 +83,16 @@ class Samples:
 def imitate(
     model: Any,
     params: ImitationParams,
+    teacher: Any,
     n_steps: int,
     callback: Any,
     seed: int,
 ) -> bool:
     """Run the imitation phase on ``model`` (set up by ``model._setup_learn``).
 
-    ``callback`` is the training's callback list, already started. Returns False when a
-    callback stopped training (the wall-clock limit, ``stop_success``).
+    ``teacher`` is :func:`build_teacher`'s controller on the training env, ``callback``
+    the training's callback list, already started. Returns False when a callback stopped
+    training (the wall-clock limit, ``stop_success``).
     """
     import torch
 
@@ -98,7 +100,6 @@ def imitate(
 
     venv = model.get_env()
     env = swarm_env(venv)
-    teacher = build_teacher(params, env)
     policy = model.policy
     optimizer = torch.optim.Adam(actor_parameters(policy), lr=params.learning_rate)
     samples = Samples(params.buffer, env.observation_space.shape[0], env.action_space.shape[0])

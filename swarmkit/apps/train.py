@@ -380,7 +380,7 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     if imitation is not None:
         from swarmkit.apps.imitation import FrozenActor, build_teacher
 
-        build_teacher(imitation, env)  # a wrong teacher or parameter fails before any step
+        teacher = build_teacher(imitation, env)  # a wrong teacher fails before any step
         callbacks.append(FrozenActor(imitation.steps, imitation.steps + imitation.critic_warmup))
     callback = CallbackList(callbacks)
     go_on = True
@@ -393,7 +393,8 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
             tp.total_timesteps - done_steps, callback, not resume, "ppo"
         )
         callback.on_training_start(locals(), globals())
-        go_on = imitate(model, imitation, algo.n_steps, callback, int(plain.get("seed", 0)))
+        seed = int(plain.get("seed", 0))
+        go_on = imitate(model, imitation, teacher, algo.n_steps, callback, seed)
         if go_on:
             # The policy as imitation left it, beside what PPO makes of it.
             imitated = run_dir / "imitated"
