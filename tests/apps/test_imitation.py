@@ -113,3 +113,25 @@ def test_a_bad_imitation_is_refused_in_one_line(tmp_path, override, message):
     out = swarmkit("train", *TINY, override, cwd=tmp_path)
     assert out.returncode == 2, out.stderr[-2000:]
     assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_a_run_stopped_while_imitating_resumes_the_phase_then_ppo(tmp_path):
+    # Stopped by the first evaluation (1024 steps, checkpointed), resumed without the
+    # stopping rule: the phase goes on to 4096 steps, then PPO to 6144.
+    tiny = [a for a in TINY if not a.startswith("train.total_timesteps")]
+    budget = [
+        "train.total_timesteps=6144",
+        "train.imitation={teacher:waypoint,steps:4096,critic_warmup:1024,batch_size:256,"
+        "buffer:4096}",
+    ]
+    out = swarmkit("train", *tiny, *budget, "train.stop_success=0", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "stopping at 1024 steps: evaluation success" in out.stdout
+    run = _run_dir(out)
+    assert not (run / "imitated").exists()
+    out = swarmkit("train", f"resume={run}", "train.stop_success=null", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    from stable_baselines3 import PPO
+
+    assert PPO.load(str(run / "imitated" / "model.zip")).num_timesteps == 4096
+    assert PPO.load(str(run / "final" / "model.zip")).num_timesteps == 6144
