@@ -81,7 +81,8 @@ def episode_kernel(
 ):
     n_worlds, n_agents = wp_index.shape
     for w in nb.prange(n_worlds):
-        prefetch_ahead(layout, packed, grids, w)
+        if grids.shape[0] == 0:  # exact distances from a layout per world
+            prefetch_ahead(layout, packed, w)
         n_wp = n_waypoints[w]
         lo = bounds_lo[layout[w]]
         hi = bounds_hi[layout[w]]

@@ -578,12 +578,12 @@ def obstacle_distance(
 
 
 @nb.njit(cache=True, inline="always")
-def prefetch_ahead(layout, packed, grids, w):
-    """With exact distances from a layout per world, prefetch the packed layout of world
-    ``w + 2`` (:func:`prefetch_layout`): a kernel that walks the worlds in order then
-    finds each world's columns in the caches instead of waiting for the binary search's
-    chain of misses."""
-    if grids.shape[0] == 0 and w + 2 < layout.shape[0] and layout[w + 2] != layout[w]:
+def prefetch_ahead(layout, packed, w):
+    """Prefetch the packed layout of world ``w + 2`` when it is not world ``w``'s
+    (:func:`prefetch_layout`): a kernel that walks the worlds in order then finds each
+    world's columns in the caches instead of waiting for the binary search's chain of
+    misses."""
+    if w + 2 < layout.shape[0] and layout[w + 2] != layout[w]:
         prefetch_layout(packed, layout[w + 2])
 
 

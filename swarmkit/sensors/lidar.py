@@ -28,7 +28,7 @@ from swarmkit.core.world import (
     WorldBatch,
     first_row_from,
     packed_columns,
-    prefetch_layout,
+    prefetch_ahead,
 )
 from swarmkit.sensors.base import (
     neighbour_count,
@@ -1236,8 +1236,8 @@ def _column_scan_kernel(
             w = k // n_agents
             a = k - w * n_agents
             g = layout[w]
-            if a == 0 and w + 2 < n_worlds and layout[w + 2] != g:
-                prefetch_layout(packed, layout[w + 2])
+            if a == 0:
+                prefetch_ahead(layout, packed, w)
             yaw = yaw_of(state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9])
             _intersect_columns(
                 packed[g], zspan[g], columns[g], max_radius[g], state[w, a, 0], state[w, a, 1],
