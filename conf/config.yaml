@@ -65,6 +65,9 @@ train:
   imitation: null      # {teacher, steps, ...}: the policy first imitates a controller plugin
                        # (boids, pacnav, waypoint) DAgger-style for `steps` agent-steps, then PPO
                        # goes on from it; docs/training.md
+  init_from: null      # {run, checkpoint, critic_warmup}: start from a trained run's policy
+                       # (best, final, latest or a .zip of it) instead of a random one;
+                       # docs/training.md
 
 per_track: {}          # an experiment's settings for each world.track, read by its other keys
                        # through interpolations (conf/experiment/lidar.yaml)

@@ -127,6 +127,20 @@ class ImitationParams:
 
 
 @dataclass
+class InitParams:
+    """``train.init_from``: a trained policy the training starts from, not a random one."""
+
+    run: str  # the run directory that holds it
+    checkpoint: str = "best"  # best, final, latest or the path of a model .zip in the run
+    # Agent-steps of PPO at the start with the actor frozen, while the critic learns
+    # the loaded policy's values under this training's reward.
+    critic_warmup: int = 0
+
+    def __post_init__(self) -> None:
+        require(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, "must be >= 0")
+
+
+@dataclass
 class TrainParams:
     """The ``train`` config group: budget and what a run writes."""
 
@@ -153,6 +167,10 @@ class TrainParams:
     # A controller plugin the policy imitates before PPO (null: PPO from scratch);
     # swarmkit/apps/imitation.py.
     imitation: ImitationParams | None = None
+    # A trained policy to start from: its actor and critic weights and its observation
+    # statistics (null: a random policy). The optimizer, the reward statistics, the
+    # exploration noise (algo.log_std_init) and the step count start afresh.
+    init_from: InitParams | None = None
 
     def __post_init__(self) -> None:
         require(
@@ -204,6 +222,14 @@ class TrainParams:
                 "imitation.steps",
                 self.imitation.steps,
                 f"its steps must fit in total_timesteps={self.total_timesteps}",
+            )
+        if self.imitation is not None and self.init_from is not None:
+            require(
+                self.init_from.critic_warmup == 0,
+                "init_from.critic_warmup",
+                self.init_from.critic_warmup,
+                "must be 0 with train.imitation, whose phase trains the actor first "
+                "(its own critic_warmup follows the phase)",
             )
 
 
@@ -262,6 +288,57 @@ def refuse_held_out(plain: dict) -> None:
             f"evaluation; train with world.layout_seed=null (the training stream) or a seed "
             f"below {HELD_OUT_START}"
         )
+
+
+def start_from(model: Any, venv: Any, init: InitParams, log_std: float) -> Path:
+    """Load ``init``'s policy into ``model`` and its observation statistics into ``venv``.
+
+    Returns the model file loaded. The loaded network must observe and act with this
+    training's sizes and have its layers; one that does not is refused in one line.
+    """
+    import torch
+
+    from swarmkit.apps.runs import load_model, load_stats, model_files
+
+    where = f"train.init_from.run={init.run}"
+    run_dir = Path(init.run).expanduser()
+    if not run_dir.is_dir():
+        raise ConfigError(f"{where}: not a directory; give the run directory of a training")
+    try:
+        model_path, stats_path = model_files(run_dir, init.checkpoint)
+    except ConfigError as exc:
+        raise ConfigError(f"train.init_from: {exc}") from None
+    source = load_model(model_path, where, device=model.device)
+    for what, theirs, ours in (
+        ("observes", source.observation_space, model.observation_space),
+        ("acts with", source.action_space, model.action_space),
+    ):
+        if theirs.shape != ours.shape:
+            raise ConfigError(
+                f"{where}: its policy {what} {theirs.shape[0]} values but this training's "
+                f"env has {ours.shape[0]}; keep the run's sensor, env.n_agents and "
+                "sensor.n_neighbours"
+            )
+    try:
+        model.policy.load_state_dict(source.policy.state_dict())
+    except RuntimeError:
+        raise ConfigError(
+            f"{where}: its networks differ from algo.policy_net and algo.value_net; "
+            "give the run's layer sizes"
+        ) from None
+    with torch.no_grad():
+        model.policy.log_std.fill_(log_std)
+    normalizes = hasattr(venv, "obs_rms") and venv.norm_obs
+    stats = load_stats(stats_path, venv.venv, where) if stats_path is not None else None
+    if normalizes != (stats is not None and stats.norm_obs):
+        trained = "with" if not normalizes else "without"
+        raise ConfigError(
+            f"{where}: {model_path} was trained {trained} observation normalization; set "
+            f"algo.normalize_obs={str(not normalizes).lower()}"
+        )
+    if normalizes:
+        venv.obs_rms = stats.obs_rms.copy()
+    return model_path
 
 
 def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
@@ -337,6 +414,9 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
             tensorboard_log=str(run_dir / "tb"),
             **kwargs,
         )
+        if tp.init_from is not None:
+            loaded = start_from(model, venv, tp.init_from, algo.log_std_init)
+            print(f"starting from {loaded}")
 
     eval_cfg = episodes_config(plain, tp.eval_episodes, EVAL_SEED_OFFSET)
     callbacks: list[Any] = [SwarmMetrics()]
@@ -376,6 +456,10 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         )
     if tp.progress:
         callbacks.append(ProgressBar(tp.total_timesteps))
+    if tp.init_from is not None and tp.init_from.critic_warmup > 0:
+        from swarmkit.apps.imitation import FrozenActor
+
+        callbacks.append(FrozenActor(0, tp.init_from.critic_warmup))
     imitation = tp.imitation
     if imitation is not None:
         from swarmkit.apps.imitation import FrozenActor, build_teacher
