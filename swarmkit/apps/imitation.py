@@ -8,6 +8,9 @@ the policy learns to act as a controller plugin does, from the same observations
   ``beta`` falling linearly from 1 to 0 over the first ``teacher_share_span`` of the
   phase (Ross et al. 2011, DAgger: the policy is taught in the states its own mistakes
   lead to, not only on the teacher's paths);
+- with ``action_noise``, every action flown is perturbed by Gaussian noise while the
+  labels stay clean (Laskey et al. 2017, DART): the policy is taught to recover from the
+  drift that PPO's exploration noise will cause, not only from its own mistakes;
 - the teacher sees every observation of every world whoever flies it (its memory --
   odometry, neighbour velocity estimates -- stays its own), and its action for every
   agent is the label;
@@ -80,6 +83,22 @@ class Samples:
         return self.obs[idx], self.actions[idx]
 
 
+def flown_actions(
+    labels: np.ndarray,
+    own: np.ndarray,
+    by_teacher: np.ndarray,
+    noise: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """The actions the env flies: the teacher's ``labels`` for the agents of worlds it
+    flies (``by_teacher``), the policy's ``own`` elsewhere, plus Gaussian ``noise`` (std,
+    clipped to the action bounds [-1, 1])."""
+    actions = np.where(by_teacher[:, None], labels, own)
+    if noise > 0:
+        actions = np.clip(actions + rng.normal(0.0, noise, actions.shape), -1.0, 1.0)
+    return actions.astype(np.float32)
+
+
 def imitate(
     model: Any,
     params: ImitationParams,
@@ -117,7 +136,7 @@ def imitate(
             labels = np.clip(teacher.act(raw), -1.0, 1.0)
             samples.add(raw, labels)
             own = model.predict(obs, deterministic=True)[0]
-            actions = np.where(by_teacher[:, None], labels, own)
+            actions = flown_actions(labels, own, by_teacher, params.action_noise, rng)
             obs, _, dones, infos = venv.step(actions)
             raw = venv.get_original_obs() if normalizes else obs
             model.num_timesteps += env.num_envs

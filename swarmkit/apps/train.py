@@ -98,6 +98,9 @@ class ImitationParams:
     updates: int = 8  # gradient steps after each rollout of algo.n_steps steps
     buffer: int = 2_000_000  # most recent samples kept for the regression
     critic_warmup: int = 2_000_000  # agent-steps of PPO after the phase with the actor frozen
+    # Std of Gaussian noise on every action flown during the phase, teacher's or policy's
+    # (action units: 1 is a full command); the labels stay the teacher's clean actions.
+    action_noise: float = 0.0
 
     def __post_init__(self) -> None:
         require(self.steps >= 1, "steps", self.steps, "must be at least 1")
@@ -117,6 +120,7 @@ class ImitationParams:
             f"must hold at least one batch (batch_size={self.batch_size})",
         )
         require(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, "must be >= 0")
+        require(self.action_noise >= 0, "action_noise", self.action_noise, "a std >= 0")
 
     def teacher_share(self, done: int) -> float:
         """The probability that a world is flown by the teacher, ``done`` steps into training."""

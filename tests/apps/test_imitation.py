@@ -28,6 +28,27 @@ def test_the_teachers_share_of_worlds_falls_linearly_over_its_span():
     assert ImitationParams(teacher="boids", teacher_share_span=0.0).teacher_share(0) == 0.0
 
 
+def test_flown_actions_mix_teacher_and_policy_and_add_the_noise_to_both():
+    from swarmkit.apps.imitation import flown_actions
+
+    rng = np.random.default_rng(0)
+    labels = np.full((20000, 4), 0.5, dtype=np.float32)
+    own = np.full((20000, 4), -0.2, dtype=np.float32)
+    by_teacher = np.arange(20000) % 2 == 0  # every other agent flown by the teacher
+    clean = flown_actions(labels, own, by_teacher, 0.0, rng)
+    assert np.all(clean[0::2] == 0.5) and np.all(clean[1::2] == -0.2)
+    noisy = flown_actions(labels, own, by_teacher, 0.1, rng)
+    # Noise of std 0.1 around each source's action (4 sigma from the bounds: no clipping
+    # to speak of), over 40000 values each: the sample std within 2% of it.
+    for rows, centre in ((slice(0, None, 2), 0.5), (slice(1, None, 2), -0.2)):
+        deviation = noisy[rows] - centre
+        assert abs(deviation.mean()) < 0.003
+        assert abs(deviation.std() - 0.1) < 0.002
+    wide = flown_actions(labels, own, by_teacher, 2.0, rng)
+    assert wide.min() == -1.0 and wide.max() == 1.0  # clipped to the action bounds
+    assert np.all(labels == 0.5)  # the labels themselves stay clean
+
+
 @pytest.fixture(scope="module")
 def imitated_run(tmp_path_factory):
     out = swarmkit("train", *IMITATE, cwd=tmp_path_factory.mktemp("imitate"))
