@@ -13,7 +13,14 @@ import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from swarmkit.core.config import CONFIG_NAME, compose, conf_dir, full_error, searchpath_override
+from swarmkit.core.config import (
+    CONFIG_NAME,
+    compose,
+    conf_dir,
+    full_error,
+    open_mappings,
+    searchpath_override,
+)
 from swarmkit.core.errors import ConfigError
 
 EXIT_USAGE = 2
@@ -146,7 +153,7 @@ def run_hydra_app(name: str, task: Callable[..., object], args: list[str]) -> in
     import hydra
 
     flags = {a for a in args if a.startswith("-")}
-    overrides = [a for a in args if not a.startswith("-")]
+    overrides = open_mappings([a for a in args if not a.startswith("-")])
     if flags & {"-m", "--multirun"}:
         check_sweep(overrides)
     elif not flags & {"-h", "--help", "--hydra-help", "-i", "--info"}:

@@ -49,6 +49,26 @@ def searchpath_override(extra: Sequence[str] = ()) -> list[str]:
     return ["hydra.searchpath=[" + ",".join(repr(p) for p in paths) + "]"]
 
 
+# Settings whose value is a mapping of a dataclass's fields (train.imitation and its
+# kin), checked field by field when the training reads them. An experiment lists only
+# the fields it changes, and Hydra would refuse an override of any other field as a new
+# key ("Could not override"); overrides of these are therefore forced (``++``), so that
+# ``train.imitation.action_noise=0.1`` and ``train.imitation={...}`` merge into what the
+# experiment set, a misspelt field failing at its dataclass.
+OPEN_MAPPINGS = ("train.imitation", "train.curriculum", "train.init_from")
+
+
+def open_mappings(overrides: Sequence[str]) -> list[str]:
+    """``overrides`` with those of :data:`OPEN_MAPPINGS` and their fields forced (``++``)."""
+    out = []
+    for o in overrides:
+        key = o.split("=", 1)[0]
+        if "=" in o and any(key == k or key.startswith(f"{k}.") for k in OPEN_MAPPINGS):
+            o = f"++{o}"
+        out.append(o)
+    return out
+
+
 def _split_searchpath(overrides: Sequence[str]) -> tuple[list[str], list[str]]:
     rest, extra = [], []
     for o in overrides:
@@ -75,7 +95,7 @@ def compose(overrides: Sequence[str] = (), *, resolve: bool = True) -> DictConfi
     from hydra.initialize import get_gh_backup, restore_gh_from_backup
     from omegaconf.errors import OmegaConfBaseException
 
-    overrides = [str(o) for o in overrides]
+    overrides = open_mappings([str(o) for o in overrides])
     rest, extra = _split_searchpath(overrides)
     backup = get_gh_backup()
     GlobalHydra.instance().clear()

@@ -125,6 +125,10 @@ def test_ppo_after_imitation_trains_the_critic_with_the_actor_frozen(imitated_ru
             "train.imitation.steps=100000: its steps must fit in total_timesteps=2048",
         ),
         (
+            "train.imitation={teacher:boids,steps:1024,action_nois:0.1}",
+            "train.imitation.action_nois: unknown parameter; allowed: teacher,",
+        ),
+        (
             "train.imitation={teacher:boids,steps:1024,teacher_params:{cruise_speed:-1}}",
             "train.imitation.teacher_params.cruise_speed=-1",
         ),

@@ -104,3 +104,20 @@ def test_the_thesis_experiments_set_each_tracks_budget_and_margin(experiment, tr
     # A track the experiment lists nothing for trains with the defaults.
     cfg = swarmkit.compose([f"+experiment={experiment}", "world=empty", "world.track=line"])
     assert cfg.train.total_timesteps == 20_000_000 and cfg.env.collision_margin == 0.0
+
+
+def test_a_training_mapping_takes_fields_its_experiment_did_not_list():
+    # generalize sets five of train.imitation's fields; the others merge in beside them,
+    # by key or in a mapping, and null still turns the phase off.
+    cfg = swarmkit.compose(["+experiment=generalize", "train.imitation.action_noise=0.1"])
+    assert cfg.train.imitation.action_noise == 0.1 and cfg.train.imitation.updates == 32
+    cfg = swarmkit.compose(
+        ["+experiment=generalize", "train.imitation={steps:1000,learning_rate:0.01}"]
+    )
+    imitation = cfg.train.imitation
+    assert (imitation.steps, imitation.learning_rate, imitation.teacher) == (1000, 0.01, "boids")
+    assert (
+        swarmkit.compose(["+experiment=generalize", "train.imitation=null"]).train.imitation is None
+    )
+    cfg = swarmkit.compose(["train.init_from={run:runs/a,critic_warmup:10}"])
+    assert dict(cfg.train.init_from) == {"run": "runs/a", "critic_warmup": 10}
