@@ -83,6 +83,45 @@ class Samples:
         return self.obs[idx], self.actions[idx]
 
 
+class Regression:
+    """The policy's mean action regressed onto the teacher's labels (mean squared error,
+    Adam on the actor) over a buffer of the most recent raw observations and labels,
+    normalized by ``norm``'s running statistics when the training normalizes."""
+
+    def __init__(
+        self, policy: Any, params: ImitationParams, norm: Any | None, rng: np.random.Generator
+    ) -> None:
+        import torch
+
+        self.policy, self.norm, self.rng = policy, norm, rng
+        self.batch_size = params.batch_size
+        self.optimizer = torch.optim.Adam(actor_parameters(policy), lr=params.learning_rate)
+        obs_dim = policy.observation_space.shape[0]
+        self.samples = Samples(params.buffer, obs_dim, policy.action_space.shape[0])
+
+    def fit(self, updates: int) -> float:
+        """``updates`` gradient steps on minibatches from the buffer; their mean loss."""
+        import torch
+
+        losses = []
+        self.policy.set_training_mode(True)
+        for _ in range(updates):
+            batch_obs, batch_actions = self.samples.sample(self.rng, self.batch_size)
+            if self.norm is not None:
+                batch_obs = self.norm.normalize_obs(batch_obs)
+            device = self.policy.device
+            obs_t = torch.as_tensor(batch_obs, dtype=torch.float32, device=device)
+            target = torch.as_tensor(batch_actions, dtype=torch.float32, device=device)
+            mean = self.policy.get_distribution(obs_t).distribution.mean
+            loss = torch.nn.functional.mse_loss(mean, target)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+            losses.append(loss.item())
+        self.policy.set_training_mode(False)
+        return float(np.mean(losses))
+
+
 def flown_actions(
     labels: np.ndarray,
     own: np.ndarray,
@@ -113,28 +152,26 @@ def imitate(
     the training's callback list, already started. Returns False when a callback stopped
     training (the wall-clock limit, ``stop_success``).
     """
-    import torch
 
     from swarmkit.apps.callbacks import swarm_env
 
     venv = model.get_env()
     env = swarm_env(venv)
     policy = model.policy
-    optimizer = torch.optim.Adam(actor_parameters(policy), lr=params.learning_rate)
-    samples = Samples(params.buffer, env.observation_space.shape[0], env.action_space.shape[0])
     rng = np.random.default_rng(seed)
     W, A = env.n_worlds, env.n_agents
     normalizes = hasattr(venv, "normalize_obs")
     raw = venv.get_original_obs() if normalizes else model._last_obs
     obs = model._last_obs
     dones = np.zeros(env.num_envs, dtype=bool)
+    regression = Regression(policy, params, venv if normalizes else None, rng)
     while model.num_timesteps < params.steps:
         share = params.teacher_share(model.num_timesteps)
         by_teacher = np.repeat(rng.random(W) < share, A)
         callback.on_rollout_start()
         for _ in range(n_steps):
             labels = np.clip(teacher.act(raw), -1.0, 1.0)
-            samples.add(raw, labels)
+            regression.samples.add(raw, labels)
             own = model.predict(obs, deterministic=True)[0]
             actions = flown_actions(labels, own, by_teacher, params.action_noise, rng)
             obs, _, dones, infos = venv.step(actions)
@@ -145,24 +182,9 @@ def imitate(
             if not callback.on_step():
                 return False
         callback.on_rollout_end()
-        losses = []
-        policy.set_training_mode(True)
-        for _ in range(params.updates):
-            batch_obs, batch_actions = samples.sample(rng, params.batch_size)
-            if normalizes:
-                batch_obs = venv.normalize_obs(batch_obs)
-            obs_t = torch.as_tensor(batch_obs, dtype=torch.float32, device=policy.device)
-            target = torch.as_tensor(batch_actions, dtype=torch.float32, device=policy.device)
-            mean = policy.get_distribution(obs_t).distribution.mean
-            loss = torch.nn.functional.mse_loss(mean, target)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-        policy.set_training_mode(False)
-        model.logger.record("imitation/loss", float(np.mean(losses)))
+        model.logger.record("imitation/loss", regression.fit(params.updates))
         model.logger.record("imitation/teacher_share", share)
-        model.logger.record("imitation/samples", samples.size)
+        model.logger.record("imitation/samples", regression.samples.size)
         model.logger.dump(step=model.num_timesteps)
     # PPO's first rollout goes on from here.
     model._last_obs = obs
@@ -200,3 +222,35 @@ class FrozenActor(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         self.logger.record("imitation/actor_frozen", float(not self.trainable))
+
+
+class TeacherAnchor(BaseCallback):
+    """After the imitation phase and the critic's warm-up, the teacher goes on labelling
+    PPO's observations and the policy takes ``anchor_updates`` regression steps on those
+    labels after each rollout, before PPO's update of it: PPO improves on the imitated
+    policy from nearby instead of drifting from it (a behaviour-cloning term beside PPO's
+    loss, taken in turns)."""
+
+    def __init__(self, params: ImitationParams, teacher: Any, seed: int) -> None:
+        super().__init__()
+        self.params, self.teacher, self.seed = params, teacher, seed
+        self.since = params.steps + params.critic_warmup
+        self.regression: Regression | None = None
+
+    def _on_training_start(self) -> None:
+        venv = self.model.get_env()
+        self.venv = venv if hasattr(venv, "normalize_obs") else None
+        rng = np.random.default_rng(self.seed + 1)
+        self.regression = Regression(self.model.policy, self.params, self.venv, rng)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.since:
+            raw = self.venv.get_original_obs() if self.venv else self.locals["new_obs"]
+            labels = np.clip(self.teacher.act(raw), -1.0, 1.0)
+            self.regression.samples.add(raw, labels)
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.num_timesteps >= self.since and self.regression.samples.size > 0:
+            loss = self.regression.fit(self.params.anchor_updates)
+            self.logger.record("imitation/anchor_loss", loss)

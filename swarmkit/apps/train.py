@@ -101,6 +101,9 @@ class ImitationParams:
     # Std of Gaussian noise on every action flown during the phase, teacher's or policy's
     # (action units: 1 is a full command); the labels stay the teacher's clean actions.
     action_noise: float = 0.0
+    # Regression steps on the teacher's labels after each PPO rollout once the critic's
+    # warm-up is over (0: none): the labels keep PPO's policy near the teacher's.
+    anchor_updates: int = 0
 
     def __post_init__(self) -> None:
         require(self.steps >= 1, "steps", self.steps, "must be at least 1")
@@ -121,6 +124,7 @@ class ImitationParams:
         )
         require(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, "must be >= 0")
         require(self.action_noise >= 0, "action_noise", self.action_noise, "a std >= 0")
+        require(self.anchor_updates >= 0, "anchor_updates", self.anchor_updates, "must be >= 0")
 
     def teacher_share(self, done: int) -> float:
         """The probability that a world is flown by the teacher, ``done`` steps into training."""
@@ -470,6 +474,10 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
 
         teacher = build_teacher(imitation, env)  # a wrong teacher fails before any step
         callbacks.append(FrozenActor(imitation.steps, imitation.steps + imitation.critic_warmup))
+        if imitation.anchor_updates > 0:
+            from swarmkit.apps.imitation import TeacherAnchor
+
+            callbacks.append(TeacherAnchor(imitation, teacher, int(plain.get("seed", 0))))
     callback = CallbackList(callbacks)
     go_on = True
     if imitation is not None and done_steps < imitation.steps:

@@ -62,8 +62,9 @@ def _policy(folder):
     return PPO.load(str(folder / "model.zip"), device="cpu").policy
 
 
-def test_the_imitated_policy_acts_as_its_teacher(imitated_run):
-    """On the teacher's own flights the policy's actions lie close to the teacher's."""
+def _error_on_teacher_flights(folder) -> tuple[float, float]:
+    """The policy in ``folder``'s mean squared error to the waypoint controller's actions
+    on 200 steps of that controller's flights, and the mean square of those actions."""
     import pickle
 
     from swarmkit.controllers.waypoint import WaypointController
@@ -71,8 +72,8 @@ def test_the_imitated_policy_acts_as_its_teacher(imitated_run):
 
     env = make_env(IMITATE[:3])  # the quickstart at the tiny run's 8 worlds of 2 agents
     teacher = WaypointController(WaypointController.Params(), env=env)
-    policy = _policy(imitated_run / "imitated")
-    with open(imitated_run / "imitated" / "vecnormalize.pkl", "rb") as f:
+    policy = _policy(folder)
+    with open(folder / "vecnormalize.pkl", "rb") as f:
         stats = pickle.load(f)
     obs = env.reset()
     labels, own = [], []
@@ -84,11 +85,15 @@ def test_the_imitated_policy_acts_as_its_teacher(imitated_run):
         own.append(mean)
         obs, _, _ = env.step_arrays(action)
     labels, own = np.concatenate(labels), np.concatenate(own)
-    error = float(np.mean((own - labels) ** 2))
+    return float(np.mean((own - labels) ** 2)), float(np.mean(labels**2))
+
+
+def test_the_imitated_policy_acts_as_its_teacher(imitated_run):
+    """On the teacher's own flights the policy's actions lie close to the teacher's."""
+    error, untrained = _error_on_teacher_flights(imitated_run / "imitated")
     # An untrained policy's mean is ~0: its error is the labels' mean square (a few
     # 1e-3: the line flight needs little more than thrust). The imitated one must leave
     # under a tenth of it (a run gave 8e-5 against 2.5e-3).
-    untrained = float(np.mean(labels**2))
     assert untrained > 1e-3
     assert error < 0.1 * untrained, (error, untrained)
 
@@ -111,6 +116,32 @@ def test_ppo_after_imitation_trains_the_critic_with_the_actor_frozen(imitated_ru
     assert PPO.load(str(imitated_run / "final" / "model.zip")).num_timesteps == 12288
     steps = [line for line in (imitated_run / "eval_history.jsonl").read_text().splitlines()]
     assert len(steps) == 3  # train.eval_every=4096 over 12288 steps
+
+
+def test_the_anchor_keeps_ppo_near_the_teacher(tmp_path):
+    """PPO after imitation at a large step size, with and without anchor_updates.
+
+    Without the anchor PPO takes the policy far from the teacher (a run: error 1.4e-2,
+    5.6 times the labels' mean square of 2.5e-3); with 16 regression steps per rollout
+    on the teacher's labels it stays near (3.5e-4).
+    """
+    tiny = [a for a in IMITATE if not a.startswith(("train.imitation", "train.total"))]
+    errors = []
+    for anchor in (0, 16):
+        out = swarmkit(
+            "train",
+            *tiny,
+            "train.total_timesteps=24576",
+            "algo.learning_rate=0.003",
+            "train.imitation={teacher:waypoint,steps:8192,critic_warmup:0,batch_size:256,"
+            f"buffer:4096,updates:16,learning_rate:0.003,anchor_updates:{anchor}}}",
+            cwd=tmp_path,
+        )
+        assert out.returncode == 0, out.stderr[-3000:]
+        errors.append(_error_on_teacher_flights(_run_dir(out) / "final"))
+    (drifted, labels), (anchored, _) = errors
+    assert drifted > labels, errors
+    assert anchored < 0.25 * labels, errors
 
 
 @pytest.mark.parametrize(
