@@ -90,7 +90,9 @@ class ImitationParams:
 
     teacher: str  # a controller plugin (conf/controller/): boids, pacnav, waypoint
     teacher_params: dict[str, Any] = field(default_factory=dict)  # its parameters (else defaults)
-    steps: int = 10_000_000  # agent-steps of the imitation phase, counted in train.total_timesteps
+    # Agent-steps of the imitation phase, counted in train.total_timesteps (0: none, for
+    # a policy loaded by train.init_from that PPO fine-tunes under the anchor below).
+    steps: int = 10_000_000
     # Fraction of the phase over which the teacher's share of worlds falls from 1 to 0.
     teacher_share_span: float = 0.5
     learning_rate: float = 1e-3  # Adam step size of the regression
@@ -106,7 +108,7 @@ class ImitationParams:
     anchor_updates: int = 0
 
     def __post_init__(self) -> None:
-        require(self.steps >= 1, "steps", self.steps, "must be at least 1")
+        require(self.steps >= 0, "steps", self.steps, "must be >= 0 (0: no phase)")
         require(
             0.0 <= self.teacher_share_span <= 1.0,
             "teacher_share_span",
