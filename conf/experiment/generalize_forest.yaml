@@ -11,6 +11,9 @@ defaults:
 env:
   n_agents: 3
   start_jitter: 0.1
+  # 60 s: a track of 8 waypoints 6 m apart is 48 m, and at 1500 steps (30 s) every track
+  # over ~30 m timed out for boids (39 of 100 episodes, 30 to 43 m; 91% succeed at 60 s)
+  max_steps: 3000
 world:
   track: random
   layouts: per_world
