@@ -152,7 +152,6 @@ def imitate(
     the training's callback list, already started. Returns False when a callback stopped
     training (the wall-clock limit, ``stop_success``).
     """
-
     from swarmkit.apps.callbacks import swarm_env
 
     venv = model.get_env()

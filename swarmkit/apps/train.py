@@ -466,13 +466,13 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         )
     if tp.progress:
         callbacks.append(ProgressBar(tp.total_timesteps))
-    if tp.init_from is not None and tp.init_from.critic_warmup > 0:
-        from swarmkit.apps.imitation import FrozenActor
+    from swarmkit.apps.imitation import FrozenActor
 
+    if tp.init_from is not None and tp.init_from.critic_warmup > 0:
         callbacks.append(FrozenActor(0, tp.init_from.critic_warmup))
     imitation = tp.imitation
     if imitation is not None:
-        from swarmkit.apps.imitation import FrozenActor, build_teacher
+        from swarmkit.apps.imitation import build_teacher
 
         teacher = build_teacher(imitation, env)  # a wrong teacher fails before any step
         callbacks.append(FrozenActor(imitation.steps, imitation.steps + imitation.critic_warmup))
