@@ -1,0 +1,447 @@
+"""A privileged sampling planner: the swarm flown from the simulator's own state and maps.
+
+Each control step, every agent rolls out a fan of candidate velocities (``headings``
+directions times ``speeds`` speeds, and hovering) over ``horizon`` seconds with a
+first-order response of time constant ``response_time``, and flies the cheapest
+(a dynamic-window planner, Fox et al. 1997). A candidate's cost is
+
+- the cost-to-go at its end: the length of the best path from there to the agent's
+  goal, each metre weighted up where the gap to the obstacles is under
+  ``preferred_clearance`` (Dijkstra on a ``grid_spacing`` grid of the world's bounds,
+  one field per waypoint, built when an agent first needs it), so that a swarm threads
+  the wide gaps between columns rather than the nearest ones, and never a dead end;
+- soft penalties where the rollout comes within ``obstacle_margin`` of an obstacle or the
+  bounds, or within ``agent_margin`` of another agent's contact distance;
+- a large cost for a rollout that touches either, the larger the sooner.
+
+The agents of a world plan one after another: those planned before are predicted
+along the velocities they chose this step, the others along their current ones.
+Obstacle gaps come from a 2-D clearance grid (``clearance_spacing``, bilinear) of the
+world's obstacles at its flight height, built from the world's exact distances (columns
+or ESDF), once for fixed maps and at each episode start for maps drawn per world.
+
+It reads the state of every agent, the obstacles and every agent's waypoint, informed
+or not: it sees more than any agent's sensors, a reference and a teacher for
+imitation (``train.imitation.teacher=planner``), not an onboard swarm method.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numba as nb
+import numpy as np
+
+from swarmkit.controllers._geometry import new_episodes, to_action
+from swarmkit.core.controller import Controller
+from swarmkit.core.errors import require
+from swarmkit.core.registry import CONTROLLERS
+from swarmkit.core.world import obstacle_distance
+
+if TYPE_CHECKING:
+    from swarmkit.core.env import SwarmVecEnv
+
+# Traversal cost per metre of a cell whose gap to the obstacles is below the body's
+# radius (the agent cannot be there): high but finite, so that every cell has a value
+# and the field stays smooth where the bilinear lookup mixes in such cells.
+BLOCKED_COST = 50.0
+# Cost of a rollout that touches an obstacle, the bounds or an agent at its first
+# sample; later contacts cost proportionally less.
+CONTACT_COST = 1000.0
+
+
+@CONTROLLERS.register("planner")
+class PlannerController(Controller):
+    """Sampled velocities scored by a clearance-weighted cost-to-go and rollout contacts."""
+
+    @dataclass
+    class Params:
+        cruise_speed: float = 1.5  # m/s, fastest candidate speed
+        headings: int = 24  # candidate directions in the horizontal plane
+        speeds: int = 3  # candidate speeds per direction, cruise * k / speeds, k = 1..speeds
+        horizon: float = 1.5  # s, rollout length of each candidate
+        samples: int = 8  # rollout points per candidate, evenly over the horizon
+        response_time: float = 0.35  # s, velocity time constant of rollouts and of tracking
+        max_acceleration: float = 4.0  # m/s^2, bound on the commanded acceleration
+        climb_gain: float = 1.0  # 1/s, vertical speed per metre off the goal's height
+        max_climb: float = 0.5  # m/s, bound on that vertical speed
+        grid_spacing: float = 0.2  # m, cell of the cost-to-go fields
+        clearance_spacing: float = 0.1  # m, cell of the clearance grid
+        preferred_clearance: float = 0.6  # m, gap below which a path's metres cost more
+        narrow_cost: float = 2.0  # extra cost per metre at zero gap (linear to 0 at preferred)
+        obstacle_margin: float = 0.6  # m, gap to obstacles and bounds penalised in rollouts
+        agent_margin: float = 0.5  # m, gap to other agents' contact distance penalised
+        obstacle_weight: float = 20.0  # cost per m^2 of obstacle margin intruded, per sample
+        agent_weight: float = 20.0  # cost per m^2 of agent margin intruded, per sample
+        effort_weight: float = 0.05  # cost per (m/s)^2 of velocity change
+        goal_lead: float = 1.0  # m, the field leads this far past a waypoint's centre
+        goal_radius: float = 0.6  # m, radius of the goal region of a waypoint's field
+        hold_distance: float = 3.0  # m, past the last waypoint, where finished agents wait
+        hold_radius: float = 1.5  # m, radius of that waiting region
+
+        def __post_init__(self) -> None:
+            for name in (
+                "cruise_speed",
+                "horizon",
+                "response_time",
+                "max_acceleration",
+                "max_climb",
+                "grid_spacing",
+                "clearance_spacing",
+                "preferred_clearance",
+                "goal_radius",
+                "hold_radius",
+            ):
+                value = getattr(self, name)
+                require(value > 0, name, value, "must be positive")
+            for name in (
+                "climb_gain",
+                "narrow_cost",
+                "obstacle_margin",
+                "agent_margin",
+                "obstacle_weight",
+                "agent_weight",
+                "effort_weight",
+                "goal_lead",
+                "hold_distance",
+            ):
+                value = getattr(self, name)
+                require(value >= 0, name, value, "must be >= 0")
+            for name in ("headings", "speeds", "samples"):
+                value = getattr(self, name)
+                require(int(value) == value and value >= 1, name, value, "must be an integer >= 1")
+            require(self.headings >= 4, "headings", self.headings, "must be >= 4")
+
+    def __init__(self, params: Params, env: SwarmVecEnv) -> None:
+        super().__init__(params, env)
+        p = params
+        batch = env.worlds
+        W, A = env.n_worlds, env.n_agents
+        self.radius = float(env.params.agent_radius)
+        span = batch.bounds_hi[:, :2] - batch.bounds_lo[:, :2]
+        # One clearance grid per layout row and one field per world and slot, each as
+        # large as the largest row's bounds.
+        cx, cy = (int(math.ceil(float(s) / p.clearance_spacing)) + 1 for s in span.max(axis=0))
+        fx, fy = (int(math.ceil(float(s) / p.grid_spacing)) + 1 for s in span.max(axis=0))
+        L = batch.bounds_lo.shape[0]
+        self.clearance = np.zeros((L, cx, cy), dtype=np.float32)
+        # Distinct goals in one world at once: at most one per agent, and one per
+        # waypoint plus the hold region.
+        slots = min(A, batch.wp_position.shape[1] + 1)
+        self.fields = np.zeros((W, slots, fx, fy), dtype=np.float32)
+        self.slot_key = np.full((W, slots), -1, dtype=np.int64)
+        self.chosen = np.zeros((W, A, 3))
+        self._acc = np.zeros((W, A, 3))
+        self._per_world = bool(batch.per_world)
+        self._first = True
+        k = np.arange(1, p.speeds + 1) / p.speeds
+        angles = 2.0 * np.pi * np.arange(p.headings) / p.headings
+        fan = p.cruise_speed * k[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], -1)[
+            :, None, :
+        ]
+        self.candidates = np.concatenate([np.zeros((1, 2)), fan.reshape(-1, 2)])  # (C, 2) m/s
+
+    def _build_clearance(self, rows: np.ndarray) -> None:
+        """Rebuild the clearance grid of layout ``rows``, at each row's flight height."""
+        batch = self.env.worlds
+        if len(rows) == 0:
+            return
+        # The flight height of a row: its first world's first waypoint's (the mean of
+        # all worlds' for a row no world flies yet, as in a mesh bank).
+        first_world = np.full(batch.bounds_lo.shape[0], -1, dtype=np.int64)
+        first_world[batch.layout[::-1]] = np.arange(len(batch.layout))[::-1]
+        rows = np.asarray(rows, dtype=np.int64)
+        z = np.where(
+            first_world[rows] >= 0,
+            batch.wp_position[np.maximum(first_world[rows], 0), 0, 2],
+            batch.wp_position[:, 0, 2].mean(),
+        )
+        _clearance_kernel(
+            np.arange(batch.bounds_lo.shape[0], dtype=np.int64), batch.packed, batch.zspan,
+            batch.columns, batch.max_radius, batch.grids, batch.grid_origin,
+            batch.grid_spacing, rows, z, batch.bounds_lo, batch.bounds_hi,
+            self.params.clearance_spacing, self.clearance,
+        )  # fmt: skip
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        env, p = self.env, self.params
+        batch = env.worlds
+        new = new_episodes(env, self._first)
+        if self._first:
+            self._build_clearance(np.unique(batch.layout))
+        elif self._per_world and new.any():
+            self._build_clearance(np.unique(batch.layout[new]))
+        self._first = False
+        state = env.state
+        _plan_kernel(
+            state, env.wp_index, batch.n_waypoints, batch.wp_position, batch.wp_normal,
+            batch.layout, batch.bounds_lo, batch.bounds_hi, new, self.clearance,
+            p.clearance_spacing, self.fields, p.grid_spacing, self.slot_key, self.candidates,
+            self.radius, p.horizon, p.samples, p.response_time, p.max_acceleration,
+            p.climb_gain, p.max_climb, p.preferred_clearance, p.narrow_cost,
+            p.obstacle_margin, p.agent_margin, p.obstacle_weight, p.agent_weight,
+            p.effort_weight, p.goal_lead, p.goal_radius, p.hold_distance, p.hold_radius,
+            self.chosen, self._acc,
+        )  # fmt: skip
+        q = state[..., 6:10]
+        yaw = np.arctan2(
+            2.0 * (q[..., 0] * q[..., 3] + q[..., 1] * q[..., 2]),
+            1.0 - 2.0 * (q[..., 2] ** 2 + q[..., 3] ** 2),
+        )
+        return to_action(env, self._acc, yaw)
+
+
+@nb.njit(cache=True, parallel=True)
+def _clearance_kernel(
+    layout, packed, zspan, columns, max_radius, grids, origin, spacing,
+    rows, heights, bounds_lo, bounds_hi, h, out,
+):  # fmt: skip
+    """Obstacle distance (m) at the nodes of each row's grid, at the row's flight height;
+    the bounds' walls count as obstacles. ``layout`` maps each row to itself."""
+    nx, ny = out.shape[1], out.shape[2]
+    for j in nb.prange(rows.shape[0]):
+        g, z = rows[j], heights[j]
+        lo, hi = bounds_lo[g], bounds_hi[g]
+        for i in range(nx):
+            x = lo[0] + i * h
+            for k in range(ny):
+                y = lo[1] + k * h
+                d = obstacle_distance(
+                    layout, packed, zspan, columns, max_radius, grids, origin, spacing,
+                    g, x, y, z,
+                )  # fmt: skip
+                wall = min(x - lo[0], hi[0] - x, y - lo[1], hi[1] - y)
+                out[g, i, k] = min(d, wall)
+
+
+@nb.njit(cache=True, inline="always")
+def _bilinear(grid, x0, y0, h, x, y):
+    """Bilinear value of ``grid`` (nx, ny), node (0, 0) at (x0, y0), spacing ``h``; points
+    outside are read at the nearest edge."""
+    nx, ny = grid.shape
+    u = min(max((x - x0) / h, 0.0), nx - 1.000001)
+    v = min(max((y - y0) / h, 0.0), ny - 1.000001)
+    i, k = int(u), int(v)
+    fu, fv = u - i, v - k
+    return (
+        (1.0 - fu) * ((1.0 - fv) * grid[i, k] + fv * grid[i, k + 1])
+        + fu * ((1.0 - fv) * grid[i + 1, k] + fv * grid[i + 1, k + 1])
+    )
+
+
+@nb.njit(cache=True)
+def _heap_push(keys, items, size, key, item):
+    i = size
+    keys[i], items[i] = key, item
+    while i > 0:
+        parent = (i - 1) // 2
+        if keys[parent] <= keys[i]:
+            break
+        keys[parent], keys[i] = keys[i], keys[parent]
+        items[parent], items[i] = items[i], items[parent]
+        i = parent
+    return size + 1
+
+
+@nb.njit(cache=True)
+def _heap_pop(keys, items, size):
+    key, item = keys[0], items[0]
+    size -= 1
+    keys[0], items[0] = keys[size], items[size]
+    i = 0
+    while True:
+        left, smallest = 2 * i + 1, i
+        if left < size and keys[left] < keys[smallest]:
+            smallest = left
+        if left + 1 < size and keys[left + 1] < keys[smallest]:
+            smallest = left + 1
+        if smallest == i:
+            break
+        keys[smallest], keys[i] = keys[i], keys[smallest]
+        items[smallest], items[i] = items[i], items[smallest]
+        i = smallest
+    return key, item, size
+
+
+@nb.njit(cache=True)
+def cost_to_go(clearance, ch, x0, y0, x1, y1, h, gx, gy, goal_r, radius, pref, narrow, out):
+    """Dijkstra's cost-to-go (m, clearance-weighted) over the ``h`` grid of the box
+    (x0, y0)-(x1, y1) into ``out`` (its first nodes), from the goal disk (gx, gy, goal_r).
+
+    Each metre through a node costs 1 + ``narrow`` * (1 - gap / ``pref``) where the gap
+    between body and obstacle is under ``pref``, and ``BLOCKED_COST`` where there is
+    none; nodes beyond the box keep the value of its edge.
+    """
+    nx = min(int(math.ceil((x1 - x0) / h)) + 1, out.shape[0])
+    ny = min(int(math.ceil((y1 - y0) / h)) + 1, out.shape[1])
+    n = nx * ny
+    weight = np.empty(n)
+    value = np.full(n, np.inf)
+    done = np.zeros(n, dtype=np.bool_)
+    keys = np.empty(8 * n + 8)
+    items = np.empty(8 * n + 8, dtype=np.int64)
+    size = 0
+    for i in range(nx):
+        x = x0 + i * h
+        for k in range(ny):
+            y = y0 + k * h
+            gap = _bilinear(clearance, x0, y0, ch, x, y) - radius
+            if gap <= 0.0:
+                c = BLOCKED_COST
+            elif gap < pref:
+                c = 1.0 + narrow * (1.0 - gap / pref)
+            else:
+                c = 1.0
+            weight[i * ny + k] = c
+            if (x - gx) ** 2 + (y - gy) ** 2 <= goal_r * goal_r:
+                value[i * ny + k] = 0.0
+                size = _heap_push(keys, items, size, 0.0, i * ny + k)
+    if size == 0:  # a goal disk between nodes: start from its nearest node
+        i = min(max(int(round((gx - x0) / h)), 0), nx - 1)
+        k = min(max(int(round((gy - y0) / h)), 0), ny - 1)
+        value[i * ny + k] = 0.0
+        size = _heap_push(keys, items, size, 0.0, i * ny + k)
+    diag = math.sqrt(2.0) * h
+    while size > 0:
+        d, node, size = _heap_pop(keys, items, size)
+        if done[node]:
+            continue
+        done[node] = True
+        i, k = node // ny, node % ny
+        for di in range(-1, 2):
+            for dk in range(-1, 2):
+                if di == 0 and dk == 0:
+                    continue
+                ii, kk = i + di, k + dk
+                if ii < 0 or ii >= nx or kk < 0 or kk >= ny:
+                    continue
+                m = ii * ny + kk
+                if done[m]:
+                    continue
+                step = diag if di != 0 and dk != 0 else h
+                nd = d + step * 0.5 * (weight[node] + weight[m])
+                if nd < value[m]:
+                    value[m] = nd
+                    size = _heap_push(keys, items, size, nd, m)
+    for i in range(out.shape[0]):
+        for k in range(out.shape[1]):
+            out[i, k] = value[min(i, nx - 1) * ny + min(k, ny - 1)]
+
+
+@nb.njit(cache=True, parallel=True)
+def _plan_kernel(
+    state, wp_index, n_waypoints, wp_position, wp_normal, layout, bounds_lo, bounds_hi,
+    new, clearance, ch, fields, h, slot_key, candidates, radius, horizon, samples, tau,
+    a_max, climb_gain, max_climb, pref, narrow, obs_margin, agent_margin, w_obs, w_agent,
+    w_effort, lead, goal_r, hold, hold_r, chosen, acc,
+):  # fmt: skip
+    n_worlds, n_agents = wp_index.shape
+    n_slots = slot_key.shape[1]
+    n_cand = candidates.shape[0]
+    contact = 2.0 * radius
+    for w in nb.prange(n_worlds):
+        g = layout[w]
+        lo, hi = bounds_lo[g], bounds_hi[g]
+        n_wp = n_waypoints[w]
+        if new[w]:
+            for s in range(n_slots):
+                slot_key[w, s] = -1
+        slot_of = np.empty(n_agents, dtype=np.int64)
+        keys = np.empty(n_agents, dtype=np.int64)
+        for a in range(n_agents):
+            keys[a] = min(wp_index[w, a], n_wp)  # n_wp: done, wait past the last disk
+        for a in range(n_agents):
+            key = keys[a]
+            slot = -1
+            for s in range(n_slots):
+                if slot_key[w, s] == key:
+                    slot = s
+            if slot < 0:  # a slot no agent of this world needs now
+                for s in range(n_slots):
+                    used = False
+                    for b in range(n_agents):
+                        if slot_key[w, s] == keys[b]:
+                            used = True
+                    if not used:
+                        slot = s
+                        break
+                j = min(key, n_wp - 1)
+                c, nrm = wp_position[w, j], wp_normal[w, j]
+                if key < n_wp:
+                    gx, gy, gr = c[0] + lead * nrm[0], c[1] + lead * nrm[1], goal_r
+                else:
+                    gx = min(max(c[0] + hold * nrm[0], lo[0] + hold_r), hi[0] - hold_r)
+                    gy = min(max(c[1] + hold * nrm[1], lo[1] + hold_r), hi[1] - hold_r)
+                    gr = hold_r
+                cost_to_go(
+                    clearance[g], ch, lo[0], lo[1], hi[0], hi[1], h, gx, gy, gr, radius,
+                    pref, narrow, fields[w, slot],
+                )  # fmt: skip
+                slot_key[w, slot] = key
+            slot_of[a] = slot
+        for a in range(n_agents):
+            key = keys[a]
+            j = min(key, n_wp - 1)
+            c, nrm = wp_position[w, j], wp_normal[w, j]
+            px, py, pz = state[w, a, 0], state[w, a, 1], state[w, a, 2]
+            vx, vy, vz = state[w, a, 3], state[w, a, 4], state[w, a, 5]
+            vc_z = min(max(climb_gain * (c[2] - pz), -max_climb), max_climb)
+            # An agent that went past its waypoint's plane beside the disk flies back to
+            # the near side, since the field's goal lies past the plane.
+            behind = -1.0
+            if key < n_wp:
+                behind = (px - c[0]) * nrm[0] + (py - c[1]) * nrm[1] + (pz - c[2]) * nrm[2]
+            field = fields[w, slot_of[a]]
+            best, best_c = np.inf, 0
+            for ci in range(n_cand):
+                cx, cy = candidates[ci, 0], candidates[ci, 1]
+                cost = w_effort * ((cx - vx) ** 2 + (cy - vy) ** 2 + (vc_z - vz) ** 2)
+                hit = -1
+                ex, ey = px, py
+                for k in range(1, samples + 1):
+                    t = horizon * k / samples
+                    r = tau * (1.0 - math.exp(-t / tau))
+                    ex = px + cx * t + (vx - cx) * r
+                    ey = py + cy * t + (vy - cy) * r
+                    ez = pz + vc_z * t + (vz - vc_z) * r
+                    gap = _bilinear(clearance[g], lo[0], lo[1], ch, ex, ey) - radius
+                    gap = min(gap, ez - lo[2] - radius, hi[2] - ez - radius)
+                    if gap < obs_margin:
+                        cost += w_obs * (obs_margin - gap) ** 2 / samples
+                    if gap < 0.0 and hit < 0:
+                        hit = k
+                    for b in range(n_agents):
+                        if b == a:
+                            continue
+                        if b < a:  # planned already: along its chosen velocity
+                            ux, uy, uz = chosen[w, b, 0], chosen[w, b, 1], chosen[w, b, 2]
+                            qx = state[w, b, 0] + ux * t + (state[w, b, 3] - ux) * r
+                            qy = state[w, b, 1] + uy * t + (state[w, b, 4] - uy) * r
+                            qz = state[w, b, 2] + uz * t + (state[w, b, 5] - uz) * r
+                        else:
+                            qx = state[w, b, 0] + state[w, b, 3] * t
+                            qy = state[w, b, 1] + state[w, b, 4] * t
+                            qz = state[w, b, 2] + state[w, b, 5] * t
+                        dist = math.sqrt((ex - qx) ** 2 + (ey - qy) ** 2 + (ez - qz) ** 2)
+                        gap_b = dist - contact
+                        if gap_b < agent_margin:
+                            cost += w_agent * (agent_margin - gap_b) ** 2 / samples
+                        if gap_b < 0.0 and hit < 0:
+                            hit = k
+                if behind > 0.0:
+                    bx, by = c[0] - lead * nrm[0], c[1] - lead * nrm[1]
+                    cost += math.sqrt((ex - bx) ** 2 + (ey - by) ** 2)
+                else:
+                    cost += _bilinear(field, lo[0], lo[1], h, ex, ey)
+                if hit > 0:
+                    cost += CONTACT_COST * (samples - hit + 1)
+                if cost < best:
+                    best, best_c = cost, ci
+            ux, uy = candidates[best_c, 0], candidates[best_c, 1]
+            chosen[w, a, 0], chosen[w, a, 1], chosen[w, a, 2] = ux, uy, vc_z
+            ax, ay, az = (ux - vx) / tau, (uy - vy) / tau, (vc_z - vz) / tau
+            norm = math.sqrt(ax * ax + ay * ay + az * az)
+            scale = min(1.0, a_max / max(norm, 1e-12))
+            acc[w, a, 0], acc[w, a, 1], acc[w, a, 2] = ax * scale, ay * scale, az * scale
