@@ -9,10 +9,16 @@ first-order response of time constant ``response_time``, and flies the cheapest
   goal, each metre weighted up where the gap to the obstacles is under
   ``preferred_clearance`` (Dijkstra on a ``grid_spacing`` grid of the world's bounds,
   one field per waypoint, built when an agent first needs it), so that a swarm threads
-  the wide gaps between columns rather than the nearest ones, and never a dead end;
+  the wide gaps between columns rather than the nearest ones, and never a dead end.
+  A waypoint's goal is its disk's horizontal diameter (``disk_inset`` inside the rim)
+  moved ``goal_lead`` past its plane, and the plane beside the disk is a wall: the
+  agents spread over the disk and cross it inside, wherever they come from. Agents
+  through their last waypoint wait in a region ``hold_distance`` past it;
 - soft penalties where the rollout comes within ``obstacle_margin`` of an obstacle or the
   bounds, or within ``agent_margin`` of another agent's contact distance;
-- a large cost for a rollout that touches either, the larger the sooner.
+- a large cost for a rollout that touches either, the larger the sooner, and a half as
+  large one for a rollout that crosses its waypoint's plane within ``rim_margin`` of
+  the disk's rim or outside it.
 
 The agents of a world plan one after another: those planned before are predicted
 along the velocities they chose this step, the others along their current ones.
@@ -50,6 +56,9 @@ BLOCKED_COST = 50.0
 # Cost of a rollout that touches an obstacle, the bounds or an agent at its first
 # sample; later contacts cost proportionally less.
 CONTACT_COST = 1000.0
+# Cost of a rollout that crosses its waypoint's plane outside the disk (the waypoint
+# missed, and a turn back through the others ahead), likewise per remaining sample.
+MISS_COST = 500.0
 
 
 @CONTROLLERS.register("planner")
@@ -76,8 +85,10 @@ class PlannerController(Controller):
         obstacle_weight: float = 20.0  # cost per m^2 of obstacle margin intruded, per sample
         agent_weight: float = 20.0  # cost per m^2 of agent margin intruded, per sample
         effort_weight: float = 0.05  # cost per (m/s)^2 of velocity change
-        goal_lead: float = 1.0  # m, the field leads this far past a waypoint's centre
-        goal_radius: float = 0.6  # m, radius of the goal region of a waypoint's field
+        goal_lead: float = 1.0  # m, a field leads to the disk's diameter moved this far past it
+        goal_radius: float = 0.4  # m, the goal region's distance from that diameter
+        disk_inset: float = 0.5  # m, the field's crossing of a disk stays this far inside its rim
+        rim_margin: float = 0.2  # m, rollouts crossing a disk's plane nearer its rim miss it
         hold_distance: float = 3.0  # m, past the last waypoint, where finished agents wait
         hold_radius: float = 1.5  # m, radius of that waiting region
 
@@ -105,6 +116,8 @@ class PlannerController(Controller):
                 "agent_weight",
                 "effort_weight",
                 "goal_lead",
+                "disk_inset",
+                "rim_margin",
                 "hold_distance",
             ):
                 value = getattr(self, name)
@@ -177,12 +190,14 @@ class PlannerController(Controller):
         state = env.state
         _plan_kernel(
             state, env.wp_index, batch.n_waypoints, batch.wp_position, batch.wp_normal,
-            batch.layout, batch.bounds_lo, batch.bounds_hi, new, self.clearance,
+            batch.wp_radius, batch.layout, batch.bounds_lo, batch.bounds_hi, new, self.clearance,
             p.clearance_spacing, self.fields, p.grid_spacing, self.slot_key, self.candidates,
             self.radius, p.horizon, p.samples, p.response_time, p.max_acceleration,
             p.climb_gain, p.max_climb, p.preferred_clearance, p.narrow_cost,
             p.obstacle_margin, p.agent_margin, p.obstacle_weight, p.agent_weight,
-            p.effort_weight, p.goal_lead, p.goal_radius, p.hold_distance, p.hold_radius,
+            p.effort_weight, p.goal_lead, p.goal_radius, p.disk_inset, p.rim_margin,
+            p.hold_distance,
+            p.hold_radius,
             self.chosen, self._acc,
         )  # fmt: skip
         q = state[..., 6:10]
@@ -266,13 +281,21 @@ def _heap_pop(keys, items, size):
 
 
 @nb.njit(cache=True)
-def cost_to_go(clearance, ch, x0, y0, x1, y1, h, gx, gy, goal_r, radius, pref, narrow, out):
+def cost_to_go(
+    clearance, ch, x0, y0, x1, y1, h, gx, gy, tx, ty, half, goal_r, wx, wy, wall_half,
+    radius, pref, narrow, out,
+):  # fmt: skip
     """Dijkstra's cost-to-go (m, clearance-weighted) over the ``h`` grid of the box
-    (x0, y0)-(x1, y1) into ``out`` (its first nodes), from the goal disk (gx, gy, goal_r).
+    (x0, y0)-(x1, y1) into ``out`` (its first nodes), from the goal: the points within
+    ``goal_r`` of the segment (gx, gy) +- u (tx, ty), |u| <= ``half`` ((tx, ty) a unit
+    vector; ``half`` 0: a disk).
 
     Each metre through a node costs 1 + ``narrow`` * (1 - gap / ``pref``) where the gap
     between body and obstacle is under ``pref``, and ``BLOCKED_COST`` where there is
-    none; nodes beyond the box keep the value of its edge.
+    none. With ``wall_half`` > 0 a waypoint's plane through (wx, wy), along (tx, ty),
+    costs ``BLOCKED_COST`` too (one node each side) farther than ``wall_half`` from
+    (wx, wy): paths toward the goal cross it within the disk. Nodes beyond the box keep
+    the value of its edge.
     """
     nx = min(int(math.ceil((x1 - x0) / h)) + 1, out.shape[0])
     ny = min(int(math.ceil((y1 - y0) / h)) + 1, out.shape[1])
@@ -294,8 +317,14 @@ def cost_to_go(clearance, ch, x0, y0, x1, y1, h, gx, gy, goal_r, radius, pref, n
                 c = 1.0 + narrow * (1.0 - gap / pref)
             else:
                 c = 1.0
+            if wall_half > 0.0:
+                along = (x - wx) * tx + (y - wy) * ty
+                across = (x - wx) * ty - (y - wy) * tx
+                if abs(across) <= h and abs(along) > wall_half:
+                    c = BLOCKED_COST
             weight[i * ny + k] = c
-            if (x - gx) ** 2 + (y - gy) ** 2 <= goal_r * goal_r:
+            u = min(max((x - gx) * tx + (y - gy) * ty, -half), half)
+            if (x - gx - u * tx) ** 2 + (y - gy - u * ty) ** 2 <= goal_r * goal_r:
                 value[i * ny + k] = 0.0
                 size = _heap_push(keys, items, size, 0.0, i * ny + k)
     if size == 0:  # a goal disk between nodes: start from its nearest node
@@ -332,10 +361,10 @@ def cost_to_go(clearance, ch, x0, y0, x1, y1, h, gx, gy, goal_r, radius, pref, n
 
 @nb.njit(cache=True, parallel=True)
 def _plan_kernel(
-    state, wp_index, n_waypoints, wp_position, wp_normal, layout, bounds_lo, bounds_hi,
-    new, clearance, ch, fields, h, slot_key, candidates, radius, horizon, samples, tau,
+    state, wp_index, n_waypoints, wp_position, wp_normal, wp_radius, layout, bounds_lo,
+    bounds_hi, new, clearance, ch, fields, h, slot_key, candidates, radius, horizon, samples, tau,
     a_max, climb_gain, max_climb, pref, narrow, obs_margin, agent_margin, w_obs, w_agent,
-    w_effort, lead, goal_r, hold, hold_r, chosen, acc,
+    w_effort, lead, goal_r, inset, rim_margin, hold, hold_r, chosen, acc,
 ):  # fmt: skip
     n_worlds, n_agents = wp_index.shape
     n_slots = slot_key.shape[1]
@@ -369,15 +398,20 @@ def _plan_kernel(
                         break
                 j = min(key, n_wp - 1)
                 c, nrm = wp_position[w, j], wp_normal[w, j]
-                if key < n_wp:
+                # The disk's horizontal diameter, when its normal is mostly horizontal.
+                nh = math.sqrt(nrm[0] ** 2 + nrm[1] ** 2)
+                tx, ty = (-nrm[1] / nh, nrm[0] / nh) if nh > 0.5 else (1.0, 0.0)
+                half = max(wp_radius[w, j] - inset, 0.0) if nh > 0.5 else 0.0
+                if key < n_wp:  # the disk's diameter, inset, moved lead past its plane
                     gx, gy, gr = c[0] + lead * nrm[0], c[1] + lead * nrm[1], goal_r
-                else:
+                    wall = half
+                else:  # the waiting region past the last disk
                     gx = min(max(c[0] + hold * nrm[0], lo[0] + hold_r), hi[0] - hold_r)
                     gy = min(max(c[1] + hold * nrm[1], lo[1] + hold_r), hi[1] - hold_r)
-                    gr = hold_r
+                    gr, half, wall = hold_r, 0.0, 0.0
                 cost_to_go(
-                    clearance[g], ch, lo[0], lo[1], hi[0], hi[1], h, gx, gy, gr, radius,
-                    pref, narrow, fields[w, slot],
+                    clearance[g], ch, lo[0], lo[1], hi[0], hi[1], h, gx, gy, tx, ty, half,
+                    gr, c[0], c[1], wall, radius, pref, narrow, fields[w, slot],
                 )  # fmt: skip
                 slot_key[w, slot] = key
             slot_of[a] = slot
@@ -393,19 +427,31 @@ def _plan_kernel(
             behind = -1.0
             if key < n_wp:
                 behind = (px - c[0]) * nrm[0] + (py - c[1]) * nrm[1] + (pz - c[2]) * nrm[2]
+            rim = wp_radius[w, j] - rim_margin
             field = fields[w, slot_of[a]]
             best, best_c = np.inf, 0
             for ci in range(n_cand):
                 cx, cy = candidates[ci, 0], candidates[ci, 1]
                 cost = w_effort * ((cx - vx) ** 2 + (cy - vy) ** 2 + (vc_z - vz) ** 2)
                 hit = -1
-                ex, ey = px, py
+                ex, ey, ez, side = px, py, pz, behind
                 for k in range(1, samples + 1):
                     t = horizon * k / samples
                     r = tau * (1.0 - math.exp(-t / tau))
+                    fx, fy, fz = ex, ey, ez
                     ex = px + cx * t + (vx - cx) * r
                     ey = py + cy * t + (vy - cy) * r
                     ez = pz + vc_z * t + (vz - vc_z) * r
+                    if side < 0.0:  # crossing the waypoint's plane beside its disk misses it
+                        was = side
+                        side = (ex - c[0]) * nrm[0] + (ey - c[1]) * nrm[1] + (ez - c[2]) * nrm[2]
+                        if side >= 0.0:
+                            u = was / (was - side)
+                            mx = fx + u * (ex - fx) - c[0]
+                            my = fy + u * (ey - fy) - c[1]
+                            mz = fz + u * (ez - fz) - c[2]
+                            if mx * mx + my * my + mz * mz > rim * rim:
+                                cost += MISS_COST * (samples - k + 1)
                     gap = _bilinear(clearance[g], lo[0], lo[1], ch, ex, ey) - radius
                     gap = min(gap, ez - lo[2] - radius, hi[2] - ez - radius)
                     if gap < obs_margin:

@@ -1,4 +1,4 @@
-"""Both classical controllers fly on every kind of world, with either sensor, and
+"""The scripted swarm controllers fly on every kind of world, with either sensor, and
 through every waypoint of an empty track, with an uninformed agent too."""
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ WORLDS_AND_SENSORS = {
 }
 
 
-@pytest.mark.parametrize("name", ["boids", "pacnav"])
+@pytest.mark.parametrize("name", ["boids", "pacnav", "planner"])
 @pytest.mark.parametrize("case", list(WORLDS_AND_SENSORS), ids=list(WORLDS_AND_SENSORS))
 def test_runs_on_every_world_and_sensor(name, case, mesh_world_overrides):
     overrides = WORLDS_AND_SENSORS[case]
@@ -44,7 +44,7 @@ def test_runs_on_every_world_and_sensor(name, case, mesh_world_overrides):
     assert (before - after).min() > 1.0, before - after
 
 
-@pytest.mark.parametrize("name", ["boids", "pacnav"])
+@pytest.mark.parametrize("name", ["boids", "pacnav", "planner"])
 @pytest.mark.parametrize("track", ["line", "2"])
 @pytest.mark.parametrize(
     "swarm", [[], ["env.n_agents=3", "env.uninformed=[2]"]], ids=["informed", "uninformed"]
@@ -117,7 +117,7 @@ def test_controllers_fly_with_fewer_or_more_neighbour_slots_than_others(name, k)
     assert np.linalg.norm(env.positions - start, axis=-1).max() > 0.3
 
 
-@pytest.mark.parametrize("name", ["boids", "pacnav"])
+@pytest.mark.parametrize("name", ["boids", "pacnav", "planner"])
 def test_eval_flies_a_controller_through_worlds_of_their_own(name, tmp_path):
     import json
 
