@@ -1,10 +1,11 @@
 """How well a controller's actions can be learnt from the observations, and how well a
 policy learnt them.
 
-``python benchmarks/imitation_fit.py [--teacher boids] [--steps 6000] [overrides ...]``
-flies the teacher through ``n_worlds`` worlds for one episode length, then fits an MLP
-to its actions offline (mean squared error, Adam) and prints the validation error per
-action dimension beside the labels' variance: what imitation can reach at best.
+``python benchmarks/imitation_fit.py [--teacher boids] [--param key=value ...]
+[--steps 6000] [overrides ...]`` flies the teacher (with those parameters) through
+``n_worlds`` worlds for one episode length, then fits an MLP to its actions offline
+(mean squared error, Adam) and prints the validation error per action dimension beside
+the labels' variance and the share of it explained: what imitation can reach at best.
 
 ``python benchmarks/imitation_fit.py --model <model.zip> --stats <vecnormalize.pkl>
 [overrides ...]`` instead prints a trained policy's error against the teacher on the
@@ -22,14 +23,14 @@ import time
 import numpy as np
 
 
-def teacher_flights(overrides: list[str], teacher: str, steps: int):
+def teacher_flights(overrides: list[str], teacher: str, steps: int, params: dict | None = None):
     """Observations and the teacher's actions (clipped to [-1, 1]) as it flies."""
     import swarmkit.controllers  # noqa: F401  (registers the controller plugins)
     from swarmkit.core.env import make_env
     from swarmkit.core.registry import CONTROLLERS
 
     env = make_env(overrides)
-    ctrl = CONTROLLERS.build(teacher, {}, "teacher", env=env)
+    ctrl = CONTROLLERS.build(teacher, params or {}, "teacher", env=env)
     obs = env.reset()
     xs, ys = [], []
     for _ in range(steps):
@@ -66,7 +67,11 @@ def fit(x: np.ndarray, y: np.ndarray, steps: int, hidden: list[int], seed: int) 
         if step % 1000 == 0 or step == steps:
             with torch.no_grad():
                 err = ((net(xt[val]) - yt[val]) ** 2).mean(0).numpy()
-            print(f"step {step}: validation error {np.round(err, 5)} ({time.time() - t0:.0f} s)")
+            explained = 1.0 - err / np.maximum(y[val].var(0), 1e-12)
+            print(
+                f"step {step}: validation error {np.round(err, 5)}, variance explained "
+                f"{np.round(explained, 2)} ({time.time() - t0:.0f} s)"
+            )
 
 
 def policy_error(x: np.ndarray, y: np.ndarray, model: str, stats: str) -> None:
@@ -84,6 +89,10 @@ def policy_error(x: np.ndarray, y: np.ndarray, model: str, stats: str) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--teacher", default="boids", help="controller plugin")
+    parser.add_argument(
+        "--param", action="append", default=[], metavar="KEY=VALUE",
+        help="a teacher parameter (repeatable), e.g. --param temperature=0.3",
+    )  # fmt: skip
     parser.add_argument("--worlds", type=int, default=64, help="worlds flown")
     parser.add_argument("--flight-steps", type=int, default=1500, help="steps flown")
     parser.add_argument("--steps", type=int, default=6000, help="offline Adam steps")
@@ -98,7 +107,15 @@ def main() -> None:
 
     torch.set_num_threads(1)
     overrides = [*args.overrides, f"env.n_worlds={args.worlds}", f"seed={args.seed}"]
-    x, y = teacher_flights(overrides, args.teacher, args.flight_steps)
+    import yaml
+
+    params = {}
+    for item in args.param:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            parser.error(f"--param {item}: expected KEY=VALUE")
+        params[key] = yaml.safe_load(value)
+    x, y = teacher_flights(overrides, args.teacher, args.flight_steps, params)
     print(f"{len(x)} samples of {args.teacher}, observation size {x.shape[1]}")
     if args.model:
         policy_error(x, y, args.model, args.stats)

@@ -19,6 +19,7 @@ agent_margin: 0.5          # m, gap beyond the contact distance of two agents pe
 obstacle_weight: 20.0      # cost per m^2 of obstacle margin intruded, per rollout sample
 agent_weight: 20.0         # cost per m^2 of agent margin intruded, per rollout sample
 effort_weight: 0.05        # cost per (m/s)^2 of velocity change
+temperature: 0.3           # softmin over the candidates' costs (cost units); 0: fly the cheapest alone
 goal_lead: 1.0             # m, a waypoint's field leads to its disk's diameter moved this far past its plane
 goal_radius: 0.4           # m, the goal region's distance from that diameter
 rim_margin: 0.2            # m, a rollout crossing a disk's plane nearer its rim than this counts as missing it

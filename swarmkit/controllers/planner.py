@@ -85,6 +85,7 @@ class PlannerController(Controller):
         obstacle_weight: float = 20.0  # cost per m^2 of obstacle margin intruded, per sample
         agent_weight: float = 20.0  # cost per m^2 of agent margin intruded, per sample
         effort_weight: float = 0.05  # cost per (m/s)^2 of velocity change
+        temperature: float = 0.3  # softmin over the candidates' costs; 0: the cheapest alone
         goal_lead: float = 1.0  # m, a field leads to the disk's diameter moved this far past it
         goal_radius: float = 0.4  # m, the goal region's distance from that diameter
         disk_inset: float = 0.5  # m, the field's crossing of a disk stays this far inside its rim
@@ -115,6 +116,7 @@ class PlannerController(Controller):
                 "obstacle_weight",
                 "agent_weight",
                 "effort_weight",
+                "temperature",
                 "goal_lead",
                 "disk_inset",
                 "rim_margin",
@@ -151,9 +153,11 @@ class PlannerController(Controller):
         self._first = True
         k = np.arange(1, p.speeds + 1) / p.speeds
         angles = 2.0 * np.pi * np.arange(p.headings) / p.headings
-        fan = p.cruise_speed * k[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], -1)[
-            :, None, :
-        ]
+        fan = (
+            p.cruise_speed
+            * k[None, :, None]
+            * np.stack([np.cos(angles), np.sin(angles)], -1)[:, None, :]
+        )
         self.candidates = np.concatenate([np.zeros((1, 2)), fan.reshape(-1, 2)])  # (C, 2) m/s
 
     def _build_clearance(self, rows: np.ndarray) -> None:
@@ -195,7 +199,7 @@ class PlannerController(Controller):
             self.radius, p.horizon, p.samples, p.response_time, p.max_acceleration,
             p.climb_gain, p.max_climb, p.preferred_clearance, p.narrow_cost,
             p.obstacle_margin, p.agent_margin, p.obstacle_weight, p.agent_weight,
-            p.effort_weight, p.goal_lead, p.goal_radius, p.disk_inset, p.rim_margin,
+            p.effort_weight, p.temperature, p.goal_lead, p.goal_radius, p.disk_inset, p.rim_margin,
             p.hold_distance,
             p.hold_radius,
             self.chosen, self._acc,
@@ -240,9 +244,8 @@ def _bilinear(grid, x0, y0, h, x, y):
     v = min(max((y - y0) / h, 0.0), ny - 1.000001)
     i, k = int(u), int(v)
     fu, fv = u - i, v - k
-    return (
-        (1.0 - fu) * ((1.0 - fv) * grid[i, k] + fv * grid[i, k + 1])
-        + fu * ((1.0 - fv) * grid[i + 1, k] + fv * grid[i + 1, k + 1])
+    return (1.0 - fu) * ((1.0 - fv) * grid[i, k] + fv * grid[i, k + 1]) + fu * (
+        (1.0 - fv) * grid[i + 1, k] + fv * grid[i + 1, k + 1]
     )
 
 
@@ -364,7 +367,7 @@ def _plan_kernel(
     state, wp_index, n_waypoints, wp_position, wp_normal, wp_radius, layout, bounds_lo,
     bounds_hi, new, clearance, ch, fields, h, slot_key, candidates, radius, horizon, samples, tau,
     a_max, climb_gain, max_climb, pref, narrow, obs_margin, agent_margin, w_obs, w_agent,
-    w_effort, lead, goal_r, inset, rim_margin, hold, hold_r, chosen, acc,
+    w_effort, temperature, lead, goal_r, inset, rim_margin, hold, hold_r, chosen, acc,
 ):  # fmt: skip
     n_worlds, n_agents = wp_index.shape
     n_slots = slot_key.shape[1]
@@ -378,6 +381,8 @@ def _plan_kernel(
             for s in range(n_slots):
                 slot_key[w, s] = -1
         slot_of = np.empty(n_agents, dtype=np.int64)
+        costs = np.empty(n_cand)
+        best_c = 0
         keys = np.empty(n_agents, dtype=np.int64)
         for a in range(n_agents):
             keys[a] = min(wp_index[w, a], n_wp)  # n_wp: done, wait past the last disk
@@ -429,7 +434,7 @@ def _plan_kernel(
                 behind = (px - c[0]) * nrm[0] + (py - c[1]) * nrm[1] + (pz - c[2]) * nrm[2]
             rim = wp_radius[w, j] - rim_margin
             field = fields[w, slot_of[a]]
-            best, best_c = np.inf, 0
+            best = np.inf
             for ci in range(n_cand):
                 cx, cy = candidates[ci, 0], candidates[ci, 1]
                 cost = w_effort * ((cx - vx) ** 2 + (cy - vy) ** 2 + (vc_z - vz) ** 2)
@@ -483,9 +488,19 @@ def _plan_kernel(
                     cost += _bilinear(field, lo[0], lo[1], h, ex, ey)
                 if hit > 0:
                     cost += CONTACT_COST * (samples - hit + 1)
+                costs[ci] = cost
                 if cost < best:
                     best, best_c = cost, ci
-            ux, uy = candidates[best_c, 0], candidates[best_c, 1]
+            if temperature > 0.0:  # softmin: the candidates near the best, blended
+                ux, uy, total = 0.0, 0.0, 0.0
+                for ci in range(n_cand):
+                    weight = math.exp(-(costs[ci] - best) / temperature)
+                    ux += weight * candidates[ci, 0]
+                    uy += weight * candidates[ci, 1]
+                    total += weight
+                ux, uy = ux / total, uy / total
+            else:
+                ux, uy = candidates[best_c, 0], candidates[best_c, 1]
             chosen[w, a, 0], chosen[w, a, 1], chosen[w, a, 2] = ux, uy, vc_z
             ax, ay, az = (ux - vx) / tau, (uy - vy) / tau, (vc_z - vz) / tau
             norm = math.sqrt(ax * ax + ay * ay + az * az)
