@@ -100,7 +100,7 @@ def test_the_planner_flies_dense_random_columns_where_boids_mostly_fails():
     assert counts[SUCCESS] >= 15, dict(zip(END_REASONS, counts))
     boids = _episodes("boids")
     assert (boids.reason == SUCCESS).sum() <= 11
-    # Faster than boids where both succeed (11 to 13 s against 12 to 14 s measured).
+    # Faster than boids where both succeed (10 episodes: 8.10 s against 8.85 s measured).
     both = (planner.reason == SUCCESS) & (boids.reason == SUCCESS)
     assert planner.length[both].mean() < boids.length[both].mean()
 
