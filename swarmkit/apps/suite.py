@@ -102,11 +102,13 @@ def run_suite(args: list[str], run_dir: Path | None) -> int:
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = run_dir / "eval" if run_dir else Path("runs") / "eval"
     out_dir = base / f"{stamp}_{Path(name).stem}"
-    # Compose every case before flying any, so a bad case fails in a second.
+    # Compose every case and build its world before flying any, so that a bad case (a
+    # misspelt key, a missing mesh file) fails in seconds, not after the others flew.
     plains = {}
     for case, over in cases.items():
         try:
             plains[case] = to_plain(episodes_of_case(rest, common, over))
+            SwarmVecEnv(episodes_config(plains[case], 1)).close()
         except ConfigError as exc:
             raise ConfigError(f"suite case {case!r}: {exc}") from exc
         check_actor(plains[case], "eval")

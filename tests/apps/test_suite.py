@@ -70,6 +70,21 @@ def test_a_bad_suite_is_one_line_and_exit_2(tmp_path):
     ]
 
 
+def test_a_case_naming_a_missing_mesh_fails_before_any_case_flies(tmp_path):
+    suite = tmp_path / "late.yaml"
+    cases = {
+        "line": {"overrides": ["world=empty", "world.track=line"]},
+        "mesh": {"overrides": ["world=mesh", "world.path=no/forest.obj", "world.track=random"]},
+    }
+    suite.write_text(yaml.safe_dump({"episodes": 2, "seed": 0, "cases": cases}))
+    out = swarmkit("eval", "controller=waypoint", *LIDAR, f"suite={suite}", cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "error: suite case 'mesh': world.path='no/forest.obj': mesh file not found"
+    ]
+    assert "line: success" not in out.stdout  # the first case was not flown
+
+
 def test_a_case_flies_the_suites_world_whatever_the_run_trained_on():
     from swarmkit.apps.suite import episodes_of_case
     from swarmkit.core.env import to_plain
