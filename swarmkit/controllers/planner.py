@@ -59,6 +59,9 @@ CONTACT_COST = 1000.0
 # Cost of a rollout that crosses its waypoint's plane outside the disk (the waypoint
 # missed, and a turn back through the others ahead), likewise per remaining sample.
 MISS_COST = 500.0
+# Largest obstacle gap (m) the clearance grid of a column world holds: the rules compare
+# gaps only with margins well below it.
+CLEARANCE_CAP = 2.0
 
 
 @CONTROLLERS.register("planner")
@@ -175,6 +178,14 @@ class PlannerController(Controller):
             batch.wp_position[np.maximum(first_world[rows], 0), 0, 2],
             batch.wp_position[:, 0, 2].mean(),
         )
+        if batch.exact:
+            # Columns: each one's distance written into the cells near it, the rest
+            # capped; the same values where a rule reads them (gaps up to its margins).
+            _column_clearance_kernel(
+                batch.columns, batch.n_columns, rows, z, batch.bounds_lo, batch.bounds_hi,
+                self.params.clearance_spacing, CLEARANCE_CAP, self.clearance,
+            )  # fmt: skip
+            return
         _clearance_kernel(
             np.arange(batch.bounds_lo.shape[0], dtype=np.int64), batch.packed, batch.zspan,
             batch.columns, batch.max_radius, batch.grids, batch.grid_origin,
@@ -233,6 +244,40 @@ def _clearance_kernel(
                 )  # fmt: skip
                 wall = min(x - lo[0], hi[0] - x, y - lo[1], hi[1] - y)
                 out[g, i, k] = min(d, wall)
+
+
+@nb.njit(cache=True, parallel=True)
+def _column_clearance_kernel(columns, n_columns, rows, heights, bounds_lo, bounds_hi, h, cap, out):
+    """:func:`_clearance_kernel` for layouts of vertical columns, capped at ``cap`` m:
+    each column's distance is written only into the cells within ``cap`` of it."""
+    nx, ny = out.shape[1], out.shape[2]
+    for j in nb.prange(rows.shape[0]):
+        g, z = rows[j], heights[j]
+        lo, hi = bounds_lo[g], bounds_hi[g]
+        for i in range(nx):
+            x = lo[0] + i * h
+            for k in range(ny):
+                y = lo[1] + k * h
+                out[g, i, k] = min(cap, x - lo[0], hi[0] - x, y - lo[1], hi[1] - y)
+        for m in range(n_columns[g]):
+            cx, cy, r = columns[g, m, 0], columns[g, m, 1], columns[g, m, 2]
+            below = max(columns[g, m, 3] - z, z - columns[g, m, 4], 0.0)  # height outside
+            reach = r + cap
+            i0 = max(int(math.floor((cx - reach - lo[0]) / h)), 0)
+            i1 = min(int(math.ceil((cx + reach - lo[0]) / h)), nx - 1)
+            k0 = max(int(math.floor((cy - reach - lo[1]) / h)), 0)
+            k1 = min(int(math.ceil((cy + reach - lo[1]) / h)), ny - 1)
+            for i in range(i0, i1 + 1):
+                dx = lo[0] + i * h - cx
+                for k in range(k0, k1 + 1):
+                    dy = lo[1] + k * h - cy
+                    side = math.sqrt(dx * dx + dy * dy) - r
+                    if below > 0.0:
+                        d = math.sqrt(max(side, 0.0) ** 2 + below * below)
+                    else:
+                        d = side
+                    if d < out[g, i, k]:
+                        out[g, i, k] = d
 
 
 @nb.njit(cache=True, inline="always")
@@ -373,7 +418,15 @@ def _plan_kernel(
     n_slots = slot_key.shape[1]
     n_cand = candidates.shape[0]
     contact = 2.0 * radius
+    # Sample times and the lag term of the first-order response, tau (1 - e^(-t / tau)).
+    times = np.empty(samples)
+    lags = np.empty(samples)
+    for k in range(samples):
+        times[k] = horizon * (k + 1) / samples
+        lags[k] = tau * (1.0 - math.exp(-times[k] / tau))
     for w in nb.prange(n_worlds):
+        others = np.empty((samples, n_agents, 3))
+        ez_k = np.empty(samples)
         g = layout[w]
         lo, hi = bounds_lo[g], bounds_hi[g]
         n_wp = n_waypoints[w]
@@ -420,6 +473,7 @@ def _plan_kernel(
                 )  # fmt: skip
                 slot_key[w, slot] = key
             slot_of[a] = slot
+        clr = clearance[g]
         for a in range(n_agents):
             key = keys[a]
             j = min(key, n_wp - 1)
@@ -433,6 +487,19 @@ def _plan_kernel(
             if key < n_wp:
                 behind = (px - c[0]) * nrm[0] + (py - c[1]) * nrm[1] + (pz - c[2]) * nrm[2]
             rim = wp_radius[w, j] - rim_margin
+            # The others at every sample: those planned already along the velocity they
+            # chose, the rest along their current one; and this agent's own height.
+            for k in range(samples):
+                t, r = times[k], lags[k]
+                ez_k[k] = pz + vc_z * t + (vz - vc_z) * r
+                for b in range(n_agents):
+                    if b < a:
+                        for d in range(3):
+                            u = chosen[w, b, d]
+                            others[k, b, d] = state[w, b, d] + u * t + (state[w, b, 3 + d] - u) * r
+                    else:
+                        for d in range(3):
+                            others[k, b, d] = state[w, b, d] + state[w, b, 3 + d] * t
             field = fields[w, slot_of[a]]
             best = np.inf
             for ci in range(n_cand):
@@ -440,13 +507,12 @@ def _plan_kernel(
                 cost = w_effort * ((cx - vx) ** 2 + (cy - vy) ** 2 + (vc_z - vz) ** 2)
                 hit = -1
                 ex, ey, ez, side = px, py, pz, behind
-                for k in range(1, samples + 1):
-                    t = horizon * k / samples
-                    r = tau * (1.0 - math.exp(-t / tau))
+                for k in range(samples):
+                    t, r = times[k], lags[k]
                     fx, fy, fz = ex, ey, ez
                     ex = px + cx * t + (vx - cx) * r
                     ey = py + cy * t + (vy - cy) * r
-                    ez = pz + vc_z * t + (vz - vc_z) * r
+                    ez = ez_k[k]
                     if side < 0.0:  # crossing the waypoint's plane beside its disk misses it
                         was = side
                         side = (ex - c[0]) * nrm[0] + (ey - c[1]) * nrm[1] + (ez - c[2]) * nrm[2]
@@ -456,8 +522,8 @@ def _plan_kernel(
                             my = fy + u * (ey - fy) - c[1]
                             mz = fz + u * (ez - fz) - c[2]
                             if mx * mx + my * my + mz * mz > rim * rim:
-                                cost += MISS_COST * (samples - k + 1)
-                    gap = _bilinear(clearance[g], lo[0], lo[1], ch, ex, ey) - radius
+                                cost += MISS_COST * (samples - k)
+                    gap = _bilinear(clr, lo[0], lo[1], ch, ex, ey) - radius
                     gap = min(gap, ez - lo[2] - radius, hi[2] - ez - radius)
                     if gap < obs_margin:
                         cost += w_obs * (obs_margin - gap) ** 2 / samples
@@ -466,17 +532,10 @@ def _plan_kernel(
                     for b in range(n_agents):
                         if b == a:
                             continue
-                        if b < a:  # planned already: along its chosen velocity
-                            ux, uy, uz = chosen[w, b, 0], chosen[w, b, 1], chosen[w, b, 2]
-                            qx = state[w, b, 0] + ux * t + (state[w, b, 3] - ux) * r
-                            qy = state[w, b, 1] + uy * t + (state[w, b, 4] - uy) * r
-                            qz = state[w, b, 2] + uz * t + (state[w, b, 5] - uz) * r
-                        else:
-                            qx = state[w, b, 0] + state[w, b, 3] * t
-                            qy = state[w, b, 1] + state[w, b, 4] * t
-                            qz = state[w, b, 2] + state[w, b, 5] * t
-                        dist = math.sqrt((ex - qx) ** 2 + (ey - qy) ** 2 + (ez - qz) ** 2)
-                        gap_b = dist - contact
+                        dx = ex - others[k, b, 0]
+                        dy = ey - others[k, b, 1]
+                        dz = ez - others[k, b, 2]
+                        gap_b = math.sqrt(dx * dx + dy * dy + dz * dz) - contact
                         if gap_b < agent_margin:
                             cost += w_agent * (agent_margin - gap_b) ** 2 / samples
                         if gap_b < 0.0 and hit < 0:
@@ -486,8 +545,8 @@ def _plan_kernel(
                     cost += math.sqrt((ex - bx) ** 2 + (ey - by) ** 2)
                 else:
                     cost += _bilinear(field, lo[0], lo[1], h, ex, ey)
-                if hit > 0:
-                    cost += CONTACT_COST * (samples - hit + 1)
+                if hit >= 0:
+                    cost += CONTACT_COST * (samples - hit)
                 costs[ci] = cost
                 if cost < best:
                     best, best_c = cost, ci
