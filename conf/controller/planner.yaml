@@ -19,6 +19,7 @@ agent_margin: 0.5          # m, gap beyond the contact distance of two agents pe
 obstacle_weight: 20.0      # cost per m^2 of obstacle margin intruded, per rollout sample
 agent_weight: 20.0         # cost per m^2 of agent margin intruded, per rollout sample
 effort_weight: 0.05        # cost per (m/s)^2 of velocity change
+sequential: true           # agents plan in turn, predicting those before along their choice; false: all along current velocities
 temperature: 0.3           # softmin over the candidates' costs (cost units); 0: fly the cheapest alone
 goal_lead: 1.0             # m, a waypoint's field leads to its disk's diameter moved this far past its plane
 goal_radius: 0.4           # m, the goal region's distance from that diameter

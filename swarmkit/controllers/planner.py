@@ -89,6 +89,10 @@ class PlannerController(Controller):
         agent_weight: float = 20.0  # cost per m^2 of agent margin intruded, per sample
         effort_weight: float = 0.05  # cost per (m/s)^2 of velocity change
         temperature: float = 0.3  # softmin over the candidates' costs; 0: the cheapest alone
+        # true: the agents of a world plan in turn, each predicting those before it along
+        # the velocity they chose; false: every agent predicts every other along its
+        # current velocity, as the neighbours' observed velocities tell
+        sequential: bool = True
         goal_lead: float = 1.0  # m, a field leads to the disk's diameter moved this far past it
         goal_radius: float = 0.4  # m, the goal region's distance from that diameter
         disk_inset: float = 0.5  # m, the field's crossing of a disk stays this far inside its rim
@@ -210,9 +214,8 @@ class PlannerController(Controller):
             self.radius, p.horizon, p.samples, p.response_time, p.max_acceleration,
             p.climb_gain, p.max_climb, p.preferred_clearance, p.narrow_cost,
             p.obstacle_margin, p.agent_margin, p.obstacle_weight, p.agent_weight,
-            p.effort_weight, p.temperature, p.goal_lead, p.goal_radius, p.disk_inset, p.rim_margin,
-            p.hold_distance,
-            p.hold_radius,
+            p.effort_weight, p.temperature, p.sequential, p.goal_lead, p.goal_radius,
+            p.disk_inset, p.rim_margin, p.hold_distance, p.hold_radius,
             self.chosen, self._acc,
         )  # fmt: skip
         q = state[..., 6:10]
@@ -412,7 +415,7 @@ def _plan_kernel(
     state, wp_index, n_waypoints, wp_position, wp_normal, wp_radius, layout, bounds_lo,
     bounds_hi, new, clearance, ch, fields, h, slot_key, candidates, radius, horizon, samples, tau,
     a_max, climb_gain, max_climb, pref, narrow, obs_margin, agent_margin, w_obs, w_agent,
-    w_effort, temperature, lead, goal_r, inset, rim_margin, hold, hold_r, chosen, acc,
+    w_effort, temperature, sequential, lead, goal_r, inset, rim_margin, hold, hold_r, chosen, acc,
 ):  # fmt: skip
     n_worlds, n_agents = wp_index.shape
     n_slots = slot_key.shape[1]
@@ -493,7 +496,7 @@ def _plan_kernel(
                 t, r = times[k], lags[k]
                 ez_k[k] = pz + vc_z * t + (vz - vc_z) * r
                 for b in range(n_agents):
-                    if b < a:
+                    if b < a and sequential:
                         for d in range(3):
                             u = chosen[w, b, d]
                             others[k, b, d] = state[w, b, d] + u * t + (state[w, b, 3 + d] - u) * r
