@@ -36,9 +36,10 @@ train:
   max_minutes: 60
   # PPO alone learns no reactive avoidance here (3 to 7% in 60 min), and PPO after an
   # imitated policy undoes it within 1M steps (docs/results.md): the whole budget imitates
-  # boids (DAgger), the teacher's share of worlds falling to 0 over the first 15M steps.
+  # (DAgger) the privileged planner, which flies 98% of these episodes (boids 48%), the
+  # teacher's share of worlds falling to 0 over the first 15M steps.
   imitation:
-    teacher: boids
+    teacher: planner
     steps: 60000000
     updates: 32
     buffer: 4000000

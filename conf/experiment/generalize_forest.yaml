@@ -39,7 +39,7 @@ train:
   # on eight of ten, and PPO after it undid it within 1M steps (docs/results.md): the whole
   # budget imitates, the teacher's share of worlds falling to 0 over the first 8M steps.
   imitation:
-    teacher: boids
+    teacher: planner  # 99% of these episodes (boids 91%)
     steps: 60000000
     updates: 32
     buffer: 4000000

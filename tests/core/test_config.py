@@ -115,7 +115,7 @@ def test_a_training_mapping_takes_fields_its_experiment_did_not_list():
         ["+experiment=generalize", "train.imitation={steps:1000,learning_rate:0.01}"]
     )
     imitation = cfg.train.imitation
-    assert (imitation.steps, imitation.learning_rate, imitation.teacher) == (1000, 0.01, "boids")
+    assert (imitation.steps, imitation.learning_rate, imitation.teacher) == (1000, 0.01, "planner")
     assert (
         swarmkit.compose(["+experiment=generalize", "train.imitation=null"]).train.imitation is None
     )
