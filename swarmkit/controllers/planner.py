@@ -237,6 +237,7 @@ def _clearance_kernel(
     for j in nb.prange(rows.shape[0]):
         g, z = rows[j], heights[j]
         lo, hi = bounds_lo[g], bounds_hi[g]
+        _fill_walls(out, g, lo, hi, h, np.inf)
         for i in range(nx):
             x = lo[0] + i * h
             for k in range(ny):
@@ -245,8 +246,17 @@ def _clearance_kernel(
                     layout, packed, zspan, columns, max_radius, grids, origin, spacing,
                     g, x, y, z,
                 )  # fmt: skip
-                wall = min(x - lo[0], hi[0] - x, y - lo[1], hi[1] - y)
-                out[g, i, k] = min(d, wall)
+                out[g, i, k] = min(out[g, i, k], d)
+
+
+@nb.njit(cache=True, inline="always")
+def _fill_walls(out, g, lo, hi, h, cap):
+    """Row ``g`` of ``out``: each node's distance to the bounds' side walls, at most ``cap``."""
+    for i in range(out.shape[1]):
+        x = lo[0] + i * h
+        for k in range(out.shape[2]):
+            y = lo[1] + k * h
+            out[g, i, k] = min(cap, x - lo[0], hi[0] - x, y - lo[1], hi[1] - y)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -257,11 +267,7 @@ def _column_clearance_kernel(columns, n_columns, rows, heights, bounds_lo, bound
     for j in nb.prange(rows.shape[0]):
         g, z = rows[j], heights[j]
         lo, hi = bounds_lo[g], bounds_hi[g]
-        for i in range(nx):
-            x = lo[0] + i * h
-            for k in range(ny):
-                y = lo[1] + k * h
-                out[g, i, k] = min(cap, x - lo[0], hi[0] - x, y - lo[1], hi[1] - y)
+        _fill_walls(out, g, lo, hi, h, cap)
         for m in range(n_columns[g]):
             cx, cy, r = columns[g, m, 0], columns[g, m, 1], columns[g, m, 2]
             below = max(columns[g, m, 3] - z, z - columns[g, m, 4], 0.0)  # height outside
