@@ -2,8 +2,9 @@
 
 Each control step, every agent rolls out a fan of candidate velocities (``headings``
 directions times ``speeds`` speeds, and hovering) over ``horizon`` seconds with a
-first-order response of time constant ``response_time``, and flies the cheapest
-(a dynamic-window planner, Fox et al. 1997). A candidate's cost is
+first-order response of time constant ``response_time``, and flies the softmin of
+their costs (``temperature``; 0: the cheapest), a dynamic-window planner (Fox et al.
+1997). A candidate's cost is
 
 - the cost-to-go at its end: the length of the best path from there to the agent's
   goal, each metre weighted up where the gap to the obstacles is under
@@ -20,11 +21,12 @@ first-order response of time constant ``response_time``, and flies the cheapest
   large one for a rollout that crosses its waypoint's plane within ``rim_margin`` of
   the disk's rim or outside it.
 
-The agents of a world plan one after another: those planned before are predicted
-along the velocities they chose this step, the others along their current ones.
-Obstacle gaps come from a 2-D clearance grid (``clearance_spacing``, bilinear) of the
-world's obstacles at its flight height, built from the world's exact distances (columns
-or ESDF), once for fixed maps and at each episode start for maps drawn per world.
+The agents of a world plan one after another (``sequential``): those planned before are
+predicted along the velocities they chose this step, the others along their current
+ones. Obstacle gaps come from a 2-D clearance grid (``clearance_spacing``, bilinear) of
+the world's obstacles at its flight height, rasterized column by column for column
+worlds and read from the world's distances (its ESDF) otherwise, once for fixed maps and
+at each episode start for maps drawn per world.
 
 It reads the state of every agent, the obstacles and every agent's waypoint, informed
 or not: it sees more than any agent's sensors, a reference and a teacher for
@@ -42,6 +44,7 @@ import numpy as np
 
 from swarmkit.controllers._geometry import new_episodes, to_action
 from swarmkit.core.controller import Controller
+from swarmkit.core.dynamics import yaw_of
 from swarmkit.core.errors import require
 from swarmkit.core.registry import CONTROLLERS
 from swarmkit.core.world import obstacle_distance
@@ -219,10 +222,7 @@ class PlannerController(Controller):
             self.chosen, self._acc,
         )  # fmt: skip
         q = state[..., 6:10]
-        yaw = np.arctan2(
-            2.0 * (q[..., 0] * q[..., 3] + q[..., 1] * q[..., 2]),
-            1.0 - 2.0 * (q[..., 2] ** 2 + q[..., 3] ** 2),
-        )
+        yaw = yaw_of(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
         return to_action(env, self._acc, yaw)
 
 

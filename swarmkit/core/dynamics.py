@@ -9,6 +9,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
+import numba as nb
 import numpy as np
 
 from swarmkit.core.errors import ParamError
@@ -19,6 +20,12 @@ VELOCITY = slice(3, 6)  # v, world frame, m/s
 QUATERNION = slice(6, 10)  # q = (w, x, y, z), unit, rotates body vectors into the world frame
 BODY_RATES = slice(10, 13)  # omega, body frame, rad/s
 KINEMATIC_DIM = 13
+
+
+@nb.njit(cache=True, inline="always")
+def yaw_of(qw, qx, qy, qz):
+    """Heading of the body x axis projected on the world xy plane, rad."""
+    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 class Dynamics(ABC):

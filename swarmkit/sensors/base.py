@@ -8,8 +8,8 @@ waypoint, neighbours. The sensor contract (``Sensor``, ``Component``) lives in
 from __future__ import annotations
 
 import numba as nb
-import numpy as np
 
+from swarmkit.core.dynamics import yaw_of  # noqa: F401  (the sensors read it from here)
 from swarmkit.core.sensor import NO_NOISE3, NO_NOISE4, Component, Sensor
 
 __all__ = ["NO_NOISE3", "NO_NOISE4", "Component", "Sensor"]
@@ -32,12 +32,6 @@ def write_rotation(qw, qx, qy, qz, out, o):
     out[o + 6] = s * (qx * qz - qw * qy)
     out[o + 7] = s * (qy * qz + qw * qx)
     out[o + 8] = 1.0 - s * (qx * qx + qy * qy)
-
-
-@nb.njit(cache=True, inline="always")
-def yaw_of(qw, qx, qy, qz):
-    """Heading of the body x axis projected on the world xy plane, rad."""
-    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 @nb.njit(cache=True, inline="always")
