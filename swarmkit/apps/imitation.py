@@ -13,7 +13,8 @@ the policy learns to act as a controller plugin does, from the same observations
   drift that PPO's exploration noise will cause, not only from its own mistakes;
 - the teacher sees every observation of every world whoever flies it (its memory --
   odometry, neighbour velocity estimates -- stays its own), and its action for every
-  agent is the label;
+  agent is the label; once it flies no world, a stateless teacher (the planner) is asked
+  only every ``label_every``-th step;
 - after each rollout the policy's mean action is regressed onto the labels (mean squared
   error) over a buffer of the most recent samples, observations normalized by the
   training's running statistics.
@@ -46,9 +47,17 @@ def build_teacher(params: ImitationParams, env: Any) -> Any:
         CONTROLLERS.get(params.teacher)
     except ConfigError as exc:
         raise ConfigError(f"train.imitation.teacher={params.teacher}: {exc}") from None
-    return CONTROLLERS.build(
+    teacher = CONTROLLERS.build(
         params.teacher, params.teacher_params, "train.imitation.teacher_params", env=env
     )
+    if params.label_every > 1 and not teacher.stateless:
+        raise ConfigError(
+            f"train.imitation.label_every={params.label_every}: teacher {params.teacher} "
+            f"keeps memory from every observation (odometry, neighbour tracks) and must see "
+            f"every step; label_every > 1 needs a teacher that plans from the state alone "
+            f"(planner)"
+        )
+    return teacher
 
 
 def actor_parameters(policy: Any) -> list:
@@ -164,15 +173,21 @@ def imitate(
     obs = model._last_obs
     dones = np.zeros(env.num_envs, dtype=bool)
     regression = Regression(policy, params, venv if normalizes else None, rng)
+    step = 0
     while model.num_timesteps < params.steps:
         share = params.teacher_share(model.num_timesteps)
         by_teacher = np.repeat(rng.random(W) < share, A)
+        flies = bool(by_teacher.any())
         callback.on_rollout_start()
         for _ in range(n_steps):
-            labels = np.clip(teacher.act(raw), -1.0, 1.0)
-            regression.samples.add(raw, labels)
             own = model.predict(obs, deterministic=True)[0]
+            if flies or step % params.label_every == 0:
+                labels = np.clip(teacher.act(raw), -1.0, 1.0)
+                regression.samples.add(raw, labels)
+            else:
+                labels = own
             actions = flown_actions(labels, own, by_teacher, params.action_noise, rng)
+            step += 1
             obs, _, dones, infos = venv.step(actions)
             raw = venv.get_original_obs() if normalizes else obs
             model.num_timesteps += env.num_envs

@@ -103,6 +103,10 @@ class ImitationParams:
     # Std of Gaussian noise on every action flown during the phase, teacher's or policy's
     # (action units: 1 is a full command); the labels stay the teacher's clean actions.
     action_noise: float = 0.0
+    # Once no world is flown by the teacher, it labels every label_every-th step only (a
+    # stateless teacher, the planner): consecutive steps' states differ little, and the
+    # steps left out cost the env's step alone.
+    label_every: int = 1
     # Regression steps on the teacher's labels after each PPO rollout once the critic's
     # warm-up is over (0: none): the labels keep PPO's policy near the teacher's.
     anchor_updates: int = 0
@@ -126,6 +130,7 @@ class ImitationParams:
         )
         require(self.critic_warmup >= 0, "critic_warmup", self.critic_warmup, "must be >= 0")
         require(self.action_noise >= 0, "action_noise", self.action_noise, "a std >= 0")
+        require(self.label_every >= 1, "label_every", self.label_every, "must be at least 1")
         require(self.anchor_updates >= 0, "anchor_updates", self.anchor_updates, "must be >= 0")
 
     def teacher_share(self, done: int) -> float:

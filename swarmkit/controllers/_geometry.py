@@ -124,15 +124,25 @@ class Onboard:
         return points, np.ones((W, A, xy.shape[2]), dtype=bool)
 
 
-def new_episodes(env: Any, first_call: bool) -> np.ndarray:
-    """(W,) bool: worlds whose episode starts with this observation.
+class EpisodeWatch:
+    """Which worlds began a new episode since the controller last looked.
 
-    The env's step counter is episode bookkeeping (a clock), not sensing: a controller's
-    memory of the previous episode must not leak into the next one.
+    The env's episode counter is bookkeeping (a clock), not sensing: a controller's
+    memory of the previous episode must not leak into the next one. Read through the
+    counter, not the step number, a controller that is asked for actions only every few
+    steps still sees each world's new episode once.
     """
-    if first_call:
-        return np.ones(env.n_worlds, dtype=bool)
-    return np.asarray(env.steps == 0)
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.seen: np.ndarray | None = None
+
+    def new(self) -> np.ndarray:
+        """(W,) bool: worlds whose episode has changed since the last call (all at the first)."""
+        count = np.asarray(self.env.episode_count)
+        new = np.ones(len(count), dtype=bool) if self.seen is None else count != self.seen
+        self.seen = count.copy()
+        return new
 
 
 def to_action(env: Any, acceleration: np.ndarray, yaw: np.ndarray) -> np.ndarray:

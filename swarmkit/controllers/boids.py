@@ -15,12 +15,12 @@ import numba as nb
 import numpy as np
 
 from swarmkit.controllers._geometry import (
+    EpisodeWatch,
     NeighbourTracks,
     Onboard,
     Perception,
     WaypointAim,
     clip_norm,
-    new_episodes,
     to_action,
 )
 from swarmkit.core.controller import Controller
@@ -102,7 +102,7 @@ class BoidsController(Controller):
         )  # fmt: skip
         self.aim = WaypointAim(W, A, params.lead_distance)
         self._terms = np.zeros((W, A, len(RULES), 3))
-        self._first = True
+        self._episodes = EpisodeWatch(env)
 
     def rules(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Advance the onboard memory by one observation; each rule's acceleration (W, A, 3)."""
@@ -117,8 +117,7 @@ class BoidsController(Controller):
     def _update(self, obs: np.ndarray) -> Perception:
         p = self.params
         seen = self.onboard.perceive(obs)
-        new = new_episodes(self.env, self._first)
-        self._first = False
+        new = self._episodes.new()
         self.tracks.update(seen, new)
         aim = self.aim.update(seen, self.tracks.odometry, new)
         _rules_kernel(

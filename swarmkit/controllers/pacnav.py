@@ -17,12 +17,12 @@ import numba as nb
 import numpy as np
 
 from swarmkit.controllers._geometry import (
+    EpisodeWatch,
     NeighbourTracks,
     Onboard,
     Perception,
     WaypointAim,
     clip_norm,
-    new_episodes,
     to_action,
 )
 from swarmkit.core.controller import Controller
@@ -116,7 +116,7 @@ class PacnavController(Controller):
         self.target = np.full((W, A), NO_TARGET, dtype=np.int64)
         self.desired_velocity = np.zeros((W, A, 3))
         self.score = np.zeros((W, A, n))
-        self._first = True
+        self._episodes = EpisodeWatch(env)
 
     def plan(self, obs: np.ndarray) -> np.ndarray:
         """Advance the onboard memory by one observation; the desired velocities (W, A, 3)."""
@@ -133,8 +133,7 @@ class PacnavController(Controller):
     def _update(self, obs: np.ndarray) -> Perception:
         p = self.params
         seen = self.onboard.perceive(obs)
-        new = new_episodes(self.env, self._first)
-        self._first = False
+        new = self._episodes.new()
         self.target[new] = NO_TARGET
         self.desired_velocity[new] = 0.0
         self.tracks.update(seen, new)

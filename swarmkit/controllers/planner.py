@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING
 import numba as nb
 import numpy as np
 
-from swarmkit.controllers._geometry import new_episodes, to_action
+from swarmkit.controllers._geometry import EpisodeWatch, to_action
 from swarmkit.core.controller import Controller
 from swarmkit.core.dynamics import yaw_of
 from swarmkit.core.errors import require
@@ -70,6 +70,8 @@ CLEARANCE_CAP = 2.0
 @CONTROLLERS.register("planner")
 class PlannerController(Controller):
     """Sampled velocities scored by a clearance-weighted cost-to-go and rollout contacts."""
+
+    stateless = True  # plans from the env's state at each call; its grids are caches
 
     @dataclass
     class Params:
@@ -160,7 +162,7 @@ class PlannerController(Controller):
         self.chosen = np.zeros((W, A, 3))
         self._acc = np.zeros((W, A, 3))
         self._per_world = bool(batch.per_world)
-        self._first = True
+        self._episodes = EpisodeWatch(env)
         k = np.arange(1, p.speeds + 1) / p.speeds
         angles = 2.0 * np.pi * np.arange(p.headings) / p.headings
         fan = (
@@ -203,12 +205,12 @@ class PlannerController(Controller):
     def act(self, obs: np.ndarray) -> np.ndarray:
         env, p = self.env, self.params
         batch = env.worlds
-        new = new_episodes(env, self._first)
-        if self._first:
+        first = self._episodes.seen is None
+        new = self._episodes.new()
+        if first:
             self._build_clearance(np.unique(batch.layout))
         elif self._per_world and new.any():
             self._build_clearance(np.unique(batch.layout[new]))
-        self._first = False
         state = env.state
         _plan_kernel(
             state, env.wp_index, batch.n_waypoints, batch.wp_position, batch.wp_normal,

@@ -14,6 +14,12 @@ import numpy as np
 
 
 class Controller:
+    # True when ``act`` reads the env's state alone and keeps no memory of earlier calls
+    # but caches (the planner): such a controller may be asked for actions at some steps
+    # only, as an imitation teacher labelling every few steps is. Onboard controllers
+    # (boids, pacnav) integrate odometry and neighbour tracks from every observation.
+    stateless: bool = False
+
     def __init__(self, params: Any, env: Any) -> None:
         self.params = params
         self.env = env

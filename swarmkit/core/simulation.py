@@ -138,6 +138,9 @@ class Simulation:
         self.episode_params = np.zeros((W, A, self.dynamics.n_episode_params))
         self.wp_index = np.zeros((W, A), dtype=np.int64)
         self.steps = np.zeros(W, dtype=np.int64)
+        # Episodes started in each world so far: tells a reader that looks only now and
+        # then (a teacher labelling every few steps) which worlds began a new one since.
+        self.episode_count = np.zeros(W, dtype=np.int64)
         self.informed = np.ones((W, A), dtype=bool)
         self.informed[:, p.uninformed] = False
         self.episode_return = np.zeros((W, A))
@@ -283,6 +286,7 @@ class Simulation:
         self.scene.new_episodes(worlds)
         self.reset_strategy.reset(worlds)
         self.steps[worlds] = 0
+        self.episode_count[worlds] += 1
         self.episode_return[worlds] = 0.0
         self.episode_start_time[worlds] = time.time()
         self.prev_position[worlds] = self.state[worlds, :, 0:3]

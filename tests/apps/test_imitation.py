@@ -163,6 +163,14 @@ def test_the_anchor_keeps_ppo_near_the_teacher(tmp_path):
             "train.imitation={teacher:boids,steps:1024,teacher_params:{cruise_speed:-1}}",
             "train.imitation.teacher_params.cruise_speed=-1",
         ),
+        (
+            "train.imitation={teacher:boids,steps:1024,label_every:4}",
+            "train.imitation.label_every=4: teacher boids keeps memory",
+        ),
+        (
+            "train.imitation={teacher:planner,steps:1024,label_every:0}",
+            "train.imitation.label_every=0: must be at least 1",
+        ),
     ],
 )
 def test_a_bad_imitation_is_refused_in_one_line(tmp_path, override, message):
@@ -191,3 +199,24 @@ def test_a_run_stopped_while_imitating_resumes_the_phase_then_ppo(tmp_path):
 
     assert PPO.load(str(run / "imitated" / "model.zip")).num_timesteps == 4096
     assert PPO.load(str(run / "final" / "model.zip")).num_timesteps == 6144
+
+
+def test_a_stateless_teacher_labels_every_few_steps_once_it_flies_no_world(tmp_path):
+    # 2048 agent-steps of 16 agents: 128 env steps. With no world flown by the teacher
+    # (share span 0) and label_every 4, the planner labels steps 0, 4, ..., 124: 32 of
+    # them, 16 samples each, 512 in the buffer at the end (not 2048).
+    out = swarmkit(
+        "train", *(a for a in TINY if not a.startswith("train.total_timesteps")),
+        "train.total_timesteps=2048",
+        "train.imitation={teacher:planner,steps:2048,label_every:4,teacher_share_span:0,"
+        "batch_size:256,buffer:4096,updates:2}",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(next((_run_dir(out) / "tb").iterdir())))
+    acc.Reload()
+    samples = [e.value for e in acc.Scalars("imitation/samples")]
+    # One dump per rollout of 32 steps, 8 labelled: 128, 256, 384, 512.
+    assert samples == [128.0, 256.0, 384.0, 512.0]

@@ -111,3 +111,35 @@ def test_a_bad_parameter_is_refused_at_construction_with_its_name():
         CONTROLLERS.build("planner", {"headings": 2}, "controller", env=env)
     with pytest.raises(ConfigError, match="obstacle_margin"):
         CONTROLLERS.build("planner", {"obstacle_margin": -0.1}, "controller", env=env)
+
+
+def test_asked_every_fourth_step_the_planner_acts_as_when_asked_at_each():
+    # Episodes of 30 steps in 4 per-world layouts: worlds start new layouts and tracks at
+    # steps 30, 60 and 90, between two of the sparse planner's calls (steps 0, 4, 8, ...),
+    # which must notice them from the episode counter and rebuild its grids and fields.
+    overrides = [*DENSE[:-2], "env.n_worlds=4", "env.max_steps=30", "train.imitation=null"]
+    dense_env, sparse_env = swarmkit.make_env(overrides), swarmkit.make_env(overrides)
+    dense = CONTROLLERS.build("planner", {}, "controller", env=dense_env)
+    sparse = CONTROLLERS.build("planner", {}, "controller", env=sparse_env)
+    assert dense.stateless
+    obs_dense, obs_sparse = dense_env.reset(), sparse_env.reset()
+    compared = 0
+    for step in range(120):
+        action = dense.act(obs_dense)
+        if step % 4 == 0:
+            np.testing.assert_array_equal(sparse.act(obs_sparse), action)
+            compared += 1
+        obs_dense, _, _ = dense_env.step_arrays(action)
+        obs_sparse, _, _ = sparse_env.step_arrays(action)
+    assert compared == 30
+    assert (dense_env.episode_count >= 4).all()  # the first episode and the three after it
+
+
+def test_a_teacher_with_memory_cannot_label_every_few_steps():
+    from swarmkit.apps.imitation import build_teacher
+    from swarmkit.apps.train import ImitationParams
+
+    env = swarmkit.make_env(["env.n_worlds=1"])
+    with pytest.raises(ConfigError, match=r"label_every=4: teacher boids keeps memory"):
+        build_teacher(ImitationParams(teacher="boids", label_every=4), env)
+    assert build_teacher(ImitationParams(teacher="planner", label_every=4), env).stateless
