@@ -262,6 +262,35 @@ def action_semantics(dynamics: Any) -> dict[str, Any]:
             "f_max_n": float(p.f_max),
             "controller": "body-rate PID inside the dynamics (rate_kp, rate_ki, rate_kd)",
         }
+    if name == "quadrotor_acceleration":
+        return {
+            "dynamics": name,
+            "dim": 4,
+            "components": [
+                *(
+                    {
+                        "index": k,
+                        "name": f"acceleration_{axis}",
+                        "unit": "m/s^2",
+                        "frame": "world",
+                        "maps_to": f"a[{k}] * acceleration_max (gravity excluded)",
+                        "scale": float(p.acceleration_max),
+                    }
+                    for k, axis in enumerate("xyz")
+                ),
+                {
+                    "index": 3,
+                    "name": "body_rate_z",
+                    "unit": "rad/s",
+                    "frame": "body",
+                    "maps_to": "a[3] * body_rate_max[2]",
+                    "scale": float(p.body_rate_max[2]),
+                },
+            ],
+            "mass_kg": float(p.mass),
+            "controller": "geometric attitude layer (attitude_gain, tilt_max), then the "
+            "body-rate PID, inside the dynamics",
+        }
     if name == "point_mass":
         return {
             "dynamics": name,

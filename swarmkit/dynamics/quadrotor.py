@@ -638,9 +638,10 @@ class Quadrotor(Dynamics):
         state = np.zeros((pos.shape[0], STATE_DIM))
         state[:, 0:3] = pos
         state[:, 6:10] = yaw_quaternion(np.broadcast_to(yaw, pos.shape[0]))
-        # The same expression the PID evaluates for the hover action, so hover holds from step 0.
+        # The same expression the PID evaluates for the hover thrust, so hover holds from
+        # step 0 (the body-rate action's, whatever a subclass commands hover with).
         p = self.params
-        f_coll = (self.hover_action()[0] + 1.0) * 2.0 * p.f_max
+        f_coll = (Quadrotor.hover_action(self)[0] + 1.0) * 2.0 * p.f_max
         f = np.clip(self._alloc_inv[:, 0] * f_coll, p.f_min, p.f_max)
         state[:, ROTOR_SPEEDS] = np.sqrt(f / p.c_f)
         return state
@@ -707,4 +708,124 @@ class Quadrotor(Dynamics):
         out = np.empty((n, 4))
         out[:, 0] = thrust / (2.0 * p.f_max) - 1.0
         out[:, 1:4] = rates / np.asarray(self._rate_max)
+        return np.clip(out, -1.0, 1.0)
+
+
+# -- acceleration commands ---------------------------------------------------------------
+
+
+@dataclass
+class QuadrotorAccelerationParams(QuadrotorParams):
+    """:class:`QuadrotorParams` and the range of the commanded acceleration."""
+
+    acceleration_max: float = 5.0  # m/s^2, world-frame acceleration per axis at action +-1
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(
+            self.acceleration_max > 0.0,
+            "acceleration_max",
+            self.acceleration_max,
+            "must be positive (m/s^2)",
+        )
+
+
+@nb.njit(cache=True, parallel=True, error_model="numpy")
+def _geometric_kernel(state, action, acc_max, gravity, mass, f_max, tilt_max, gain, rate_max, out):
+    """Acceleration commands -> thrust and body-rate actions (:meth:`Quadrotor.acceleration_to_action`
+    at the current heading, one agent per row), the yaw rate passed through."""
+    tan_tilt = math.tan(tilt_max)
+    for i in nb.prange(state.shape[0]):
+        ax = action[i, 0] * acc_max
+        ay = action[i, 1] * acc_max
+        az = max(action[i, 2] * acc_max + gravity, 0.1 * gravity)
+        horizontal = math.sqrt(ax * ax + ay * ay)
+        limit = az * tan_tilt
+        if horizontal > limit:
+            s = limit / max(horizontal, 1e-12)
+            ax, ay = ax * s, ay * s
+        w, x, y, z = state[i, 6], state[i, 7], state[i, 8], state[i, 9]
+        # R(q), body -> world (dynamics.base.rotation_matrices).
+        r00, r01, r02 = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
+        r10, r11, r12 = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
+        r20, r21, r22 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+        thrust = mass * max(ax * r02 + ay * r12 + az * r22, 0.0)
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
+        zx, zy, zz = ax / norm, ay / norm, az / norm
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        hx, hy = math.cos(yaw), math.sin(yaw)
+        # y_des = z_des x heading (heading horizontal), normalized; x_des = y_des x z_des.
+        yx, yy, yz = -zz * hy, zz * hx, zx * hy - zy * hx
+        n_y = math.sqrt(yx * yx + yy * yy + yz * yz)
+        yx, yy, yz = yx / n_y, yy / n_y, yz / n_y
+        xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx
+        # M = R_des^T R, M[i, k] = (column i of R_des) . (column k of R); e_R = vee(M - M^T) / 2.
+        m21 = zx * r01 + zy * r11 + zz * r21
+        m12 = yx * r02 + yy * r12 + yz * r22
+        m02 = xx * r02 + xy * r12 + xz * r22
+        m20 = zx * r00 + zy * r10 + zz * r20
+        e0 = 0.5 * (m21 - m12)
+        e1 = 0.5 * (m02 - m20)
+        out[i, 0] = min(max(thrust / (2.0 * f_max) - 1.0, -1.0), 1.0)
+        out[i, 1] = min(max(-gain * e0 / rate_max[0], -1.0), 1.0)
+        out[i, 2] = min(max(-gain * e1 / rate_max[1], -1.0), 1.0)
+        out[i, 3] = action[i, 3]
+
+
+@DYNAMICS.register("quadrotor_acceleration")
+class QuadrotorAcceleration(Quadrotor):
+    """The quadrotor of :class:`Quadrotor` flown by world-frame acceleration commands.
+
+    Action (4,) in [-1, 1]: a[0:3] * acceleration_max -> desired acceleration, world
+    frame, gravity excluded, m/s^2; a[3] * body_rate_max[2] -> yaw rate, rad/s. Onboard,
+    at each control step, the vehicle's geometric layer (the one the scripted
+    controllers fly through, :meth:`Quadrotor.acceleration_to_action`: thrust along the
+    body z for the acceleration plus gravity, tilt within ``tilt_max``, attitude error
+    times ``attitude_gain`` as body rates) turns the command into collective thrust and
+    roll and pitch rates for the same body-rate PID, motors and rigid body.
+    """
+
+    Params = QuadrotorAccelerationParams
+
+    def __init__(self, params: QuadrotorAccelerationParams, *, dt: float, **context: Any) -> None:
+        super().__init__(params, dt=dt, **context)
+        self._rates = np.empty((0, 4))
+
+    def body_rate_action(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """The thrust and body-rate action (n, 4) of :class:`Quadrotor` that the command
+        ``action`` (n, 4) becomes in ``state`` (n, 23)."""
+        p = self.params
+        n = state.shape[0]
+        if self._rates.shape[0] != n:
+            self._rates = np.empty((n, 4))
+        _geometric_kernel(
+            state, np.ascontiguousarray(action, dtype=np.float64), float(p.acceleration_max),
+            float(p.gravity), float(p.mass), float(p.f_max), float(p.tilt_max),
+            float(p.attitude_gain), self._rate_max, self._rates,
+        )  # fmt: skip
+        return self._rates
+
+    def step(self, state: np.ndarray, action: np.ndarray, episode_params: np.ndarray) -> None:
+        self._check_step_arrays(state, action, episode_params)
+        super().step(state, self.body_rate_action(state, action), episode_params)
+
+    def hover_action(self) -> np.ndarray:
+        return np.zeros(4)  # no acceleration, no yaw rate
+
+    def acceleration_to_action(
+        self, state: np.ndarray, acc_des: np.ndarray, yaw_des: np.ndarray
+    ) -> np.ndarray:
+        """The acceleration itself over ``acceleration_max``, and a yaw rate of
+        ``attitude_gain`` per rad of heading error."""
+        p = self.params
+        x = np.asarray(state, dtype=np.float64).reshape(-1, self.state_dim)
+        n = x.shape[0]
+        acc = np.asarray(acc_des, dtype=np.float64).reshape(n, 3)
+        yaw_des = np.broadcast_to(np.asarray(yaw_des, dtype=np.float64), (n,))
+        w, qx, qy, qz = x[:, 6], x[:, 7], x[:, 8], x[:, 9]
+        yaw = np.arctan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        error = np.angle(np.exp(1j * (yaw_des - yaw)))  # wrapped to (-pi, pi]
+        out = np.empty((n, 4))
+        out[:, 0:3] = acc / p.acceleration_max
+        out[:, 3] = p.attitude_gain * error / self._rate_max[2]
         return np.clip(out, -1.0, 1.0)
