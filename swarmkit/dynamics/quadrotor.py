@@ -732,8 +732,9 @@ class QuadrotorAccelerationParams(QuadrotorParams):
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
 def _geometric_kernel(state, action, acc_max, gravity, mass, f_max, tilt_max, gain, rate_max, out):
-    """Acceleration commands -> thrust and body-rate actions (:meth:`Quadrotor.acceleration_to_action`
-    at the current heading, one agent per row), the yaw rate passed through."""
+    """Acceleration commands -> thrust and body-rate actions, one agent per row: what
+    :meth:`Quadrotor.acceleration_to_action` gives at the current heading, the yaw rate
+    passed through."""
     tan_tilt = math.tan(tilt_max)
     for i in nb.prange(state.shape[0]):
         ax = action[i, 0] * acc_max
