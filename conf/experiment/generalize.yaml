@@ -36,11 +36,14 @@ train:
   max_minutes: 60
   # PPO alone learns no reactive avoidance here (3 to 7% in 60 min), and PPO after an
   # imitated policy undoes it within 1M steps (docs/results.md): the whole budget imitates
-  # (DAgger) the privileged planner, which flies 98% of these episodes (boids 48%), the
-  # teacher's share of worlds falling to 0 over the first 15M steps.
+  # (DAgger) the privileged planner, which flies 98% of these episodes (boids 48%). The
+  # teacher's share of worlds falls to 0 over the first 3M steps; from then on it labels
+  # every fourth step only (40M steps in the hour instead of 16M, 69 and 77% against 44
+  # and 53% at selection).
   imitation:
     teacher: planner
     steps: 60000000
     updates: 32
     buffer: 4000000
-    teacher_share_span: 0.25
+    teacher_share_span: 0.05
+    label_every: 4

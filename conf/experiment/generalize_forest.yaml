@@ -37,10 +37,12 @@ train:
   max_minutes: 60
   # PPO alone reaches 0 to 33% on the forest tracks; imitating boids (DAgger), 44 to 100%
   # on eight of ten, and PPO after it undid it within 1M steps (docs/results.md): the whole
-  # budget imitates, the teacher's share of worlds falling to 0 over the first 8M steps.
+  # budget imitates, the teacher's share of worlds falling to 0 over the first 3M steps,
+  # then labelling every fourth step (as `generalize`).
   imitation:
     teacher: planner  # 99% of these episodes (boids 91%)
     steps: 60000000
     updates: 32
     buffer: 4000000
-    teacher_share_span: 0.133
+    teacher_share_span: 0.05
+    label_every: 4

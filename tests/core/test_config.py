@@ -107,7 +107,7 @@ def test_the_thesis_experiments_set_each_tracks_budget_and_margin(experiment, tr
 
 
 def test_a_training_mapping_takes_fields_its_experiment_did_not_list():
-    # generalize sets five of train.imitation's fields; the others merge in beside them,
+    # generalize sets six of train.imitation's fields; the others merge in beside them,
     # by key or in a mapping, and null still turns the phase off.
     cfg = swarmkit.compose(["+experiment=generalize", "train.imitation.action_noise=0.1"])
     assert cfg.train.imitation.action_noise == 0.1 and cfg.train.imitation.updates == 32
