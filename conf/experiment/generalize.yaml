@@ -25,6 +25,7 @@ sensor:
   sector_obs: point      # each sector's closest return as its x, y (where in the sector it lies)
   n_neighbours: 3        # the three nearest others: a fixed size that larger swarms keep
   neighbour_velocity: true  # and their velocities: agent contacts fell from 2-9 to 0-2 of 32 episodes
+  waypoint_range: 8.0    # m, a farther waypoint is seen 8 m away, the longest segment trained on
 reward:
   obstacle_avoidance:
     variant: lidar       # eq. 4.8: closest LiDAR point of each sector

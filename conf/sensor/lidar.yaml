@@ -15,3 +15,4 @@ n_neighbours: null         # count, the nearest others observed (null: all); a f
 neighbour_velocity: false  # also observe v_j - v of the listed others (world frame, m/s), after their positions
 range_noise_std: 0.0       # m, std of Gaussian noise on each return (0 = off)
 neighbour_noise_std: 0.0   # m, std of Gaussian noise on each p_j - p (0 = off)
+waypoint_range: null       # m, the observed waypoint vector shortened to this length, direction kept (null: whole)

@@ -7,6 +7,8 @@ waypoint, neighbours. The sensor contract (``Sensor``, ``Component``) lives in
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 
 from swarmkit.core.dynamics import yaw_of  # noqa: F401  (the sensors read it from here)
@@ -35,10 +37,21 @@ def write_rotation(qw, qx, qy, qz, out, o):
 
 
 @nb.njit(cache=True, inline="always")
-def write_waypoint(state, waypoint, informed, w, a, out, o):
-    """Waypoint relative position (world frame), zeros for uninformed agents."""
-    for d in range(3):
-        out[o + d] = waypoint[w, a, d] - state[w, a, d] if informed[w, a] else 0.0
+def write_waypoint(state, waypoint, informed, w, a, out, o, reach):
+    """Waypoint relative position (world frame), shortened to at most ``reach`` m along
+    its own direction; zeros for uninformed agents."""
+    if not informed[w, a]:
+        for d in range(3):
+            out[o + d] = 0.0
+        return
+    dx = waypoint[w, a, 0] - state[w, a, 0]
+    dy = waypoint[w, a, 1] - state[w, a, 1]
+    dz = waypoint[w, a, 2] - state[w, a, 2]
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    s = reach / norm if norm > reach else 1.0
+    out[o] = dx * s
+    out[o + 1] = dy * s
+    out[o + 2] = dz * s
 
 
 @nb.njit(cache=True, inline="always")

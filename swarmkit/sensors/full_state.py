@@ -51,8 +51,14 @@ class FullState(Sensor):
         neighbour_velocity: bool = False
         pad_distance: float = 50.0  # m, range of the stand-in for a missing column
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
+        # m, the observed waypoint vector is shortened to this length, its direction kept
+        # (null: the whole vector): a policy trained on short segments then sees a far
+        # waypoint as one at the longest distance it knows.
+        waypoint_range: float | None = None
 
         def __post_init__(self) -> None:
+            r = self.waypoint_range
+            require(r is None or r > 0.0, "waypoint_range", r, "must be > 0 m, or null: no limit")
             k = self.n_neighbours
             require(k is None or k >= 0, "n_neighbours", k, "a count >= 0, or null for all")
             require(self.n_columns >= 0, "n_columns", self.n_columns, "must be >= 0")
@@ -137,6 +143,7 @@ class FullState(Sensor):
             p.pad_distance,
             noise,
             out,
+            np.inf if p.waypoint_range is None else float(p.waypoint_range),
         )
 
 
@@ -215,6 +222,7 @@ def _full_state_kernel(
     pad,
     noise,
     out,
+    reach,  # m, longest observed waypoint vector
 ):
     n_worlds, n_agents = state.shape[0], state.shape[1]
     o_nb = 18
@@ -238,7 +246,7 @@ def _full_state_kernel(
                     o[d] = state[w, a, d]
                 qw, qx, qy, qz = state[w, a, 6], state[w, a, 7], state[w, a, 8], state[w, a, 9]
                 write_rotation(qw, qx, qy, qz, o, 6)
-                write_waypoint(state, waypoint, informed, w, a, o, 15)
+                write_waypoint(state, waypoint, informed, w, a, o, 15, reach)
                 # The far point ahead only when there are slots to pad: the heading's
                 # trigonometry would cost more than the rest of the neighbour block.
                 pad_x = pad_y = 0.0

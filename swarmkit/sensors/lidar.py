@@ -105,8 +105,14 @@ class Lidar(Sensor):
         sector_obs: Literal["range", "point"] = "range"  # -, what each sector adds (class notes)
         range_noise_std: float = 0.0  # m, std of Gaussian noise on each return
         neighbour_noise_std: float = 0.0  # m, std of Gaussian noise on each p_j - p_i
+        # m, the observed waypoint vector is shortened to this length, its direction kept
+        # (null: the whole vector): a policy trained on short segments then sees a far
+        # waypoint as one at the longest distance it knows.
+        waypoint_range: float | None = None
 
         def __post_init__(self) -> None:
+            r = self.waypoint_range
+            require(r is None or r > 0.0, "waypoint_range", r, "must be > 0 m, or null: no limit")
             k = self.n_neighbours
             require(k is None or k >= 0, "n_neighbours", k, "a count >= 0, or null for all")
             require(self.n_rays >= 1, "n_rays", self.n_rays, "must be >= 1")
@@ -288,6 +294,7 @@ class Lidar(Sensor):
             self.scan,
             self.sector_ranges,
             self.sector_points,
+            np.inf if p.waypoint_range is None else float(p.waypoint_range),
         )
 
     def _scan(
@@ -1047,6 +1054,7 @@ def _lidar_kernel(
     scan,
     sector_ranges,
     sector_points,
+    reach,
 ):
     """The observation and the sector minima, from the ranges already in ``scan``;
     ``points``: the observation holds each sector's closest point (x, y) instead of its
@@ -1076,7 +1084,7 @@ def _lidar_kernel(
                 for d in range(3):
                     o[d] = state[w, a, 3 + d]
                 write_rotation(qw, qx, qy, qz, o, 3)
-                write_waypoint(state, waypoint, informed, w, a, o, 12)
+                write_waypoint(state, waypoint, informed, w, a, o, 12, reach)
                 c, s = np.cos(yaw), np.sin(yaw)
                 write_neighbours(
                     state, w, a, nb_noise, nearest, rel, dist, order, o, 15, k_nb,

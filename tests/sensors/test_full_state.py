@@ -321,3 +321,20 @@ def test_candidate_grid_gives_the_full_scan_ranking(m):
 def test_no_grid_when_every_column_is_observed(world):
     sensor = SENSORS.build("full_state", {"n_columns": 7}, "sensor", world=world, n_agents=1)
     assert sensor._grid.shape == (0, 0)  # 7 columns, all observed: nothing to cull
+
+
+@pytest.mark.parametrize("kind", ["full_state", "lidar"])
+def test_a_far_waypoint_is_observed_at_the_waypoint_range_along_its_direction(world, kind):
+    # From (1, 1, 1.5) to (5, 1, 1.5): 4 m, under a 3 m range: (3, 0, 0); the agent at
+    # (4, 2, 1) is at (1, -1, 0.5), 1.5 m, inside it: unchanged; the uninformed one: zeros.
+    sensor = SENSORS.build(kind, {"waypoint_range": 3.0}, "sensor", world=world, n_agents=3)
+    state, waypoint, informed = swarm()
+    obs = observe(sensor, state, waypoint, informed)
+    seen = obs[..., sensor.layout["waypoint"]]
+    np.testing.assert_allclose(seen[0, 0], [3.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(seen[1, 1], [1.0, -1.0, 0.5], atol=1e-6)
+    np.testing.assert_array_equal(seen[1, 2], [0.0, 0.0, 0.0])
+    # Shortened, never lengthened: every observed vector at most 3 m long.
+    assert np.linalg.norm(seen, axis=-1).max() <= 3.0 + 1e-6
+    with pytest.raises(ConfigError, match=r"sensor\.waypoint_range=0"):
+        SENSORS.build(kind, {"waypoint_range": 0.0}, "sensor", world=world, n_agents=3)
