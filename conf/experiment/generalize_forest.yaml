@@ -8,6 +8,11 @@ defaults:
   - override /sensor: lidar
   - override /world: forest
   - override /reset: start
+  # World-frame acceleration commands through the vehicle's own geometric layer: the
+  # planner's student reached 89 to 100% on nine forest tracks of ten with them and a
+  # label every fourth step, against 20 to 100% with body rates and every step
+  # (docs/results.md).
+  - override /dynamics: quadrotor_acceleration
 env:
   n_agents: 3
   start_jitter: 0.1
