@@ -22,7 +22,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from swarmkit.core.dynamics import Dynamics
+from swarmkit.core.dynamics import Dynamics, yaw_of
 from swarmkit.core.errors import ParamError, require
 from swarmkit.core.registry import DYNAMICS
 from swarmkit.dynamics.base import rotation_matrices, yaw_quaternion
@@ -753,7 +753,7 @@ def _geometric_kernel(state, action, acc_max, gravity, mass, f_max, tilt_max, ga
         thrust = mass * max(ax * r02 + ay * r12 + az * r22, 0.0)
         norm = math.sqrt(ax * ax + ay * ay + az * az)
         zx, zy, zz = ax / norm, ay / norm, az / norm
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        yaw = yaw_of(w, x, y, z)
         hx, hy = math.cos(yaw), math.sin(yaw)
         # y_des = z_des x heading (heading horizontal), normalized; x_des = y_des x z_des.
         yx, yy, yz = -zz * hy, zz * hx, zx * hy - zy * hx
@@ -823,8 +823,7 @@ class QuadrotorAcceleration(Quadrotor):
         n = x.shape[0]
         acc = np.asarray(acc_des, dtype=np.float64).reshape(n, 3)
         yaw_des = np.broadcast_to(np.asarray(yaw_des, dtype=np.float64), (n,))
-        w, qx, qy, qz = x[:, 6], x[:, 7], x[:, 8], x[:, 9]
-        yaw = np.arctan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        yaw = yaw_of(x[:, 6], x[:, 7], x[:, 8], x[:, 9])
         error = np.angle(np.exp(1j * (yaw_des - yaw)))  # wrapped to (-pi, pi]
         out = np.empty((n, 4))
         out[:, 0:3] = acc / p.acceleration_max
