@@ -215,6 +215,23 @@ _DRAG_ROW = STATE_DIM + 4  # buffer rows 27..29: the drag coefficients
 _BUFFER_ROWS = STATE_DIM + 7
 
 
+@nb.njit(inline="always")
+def _rotation(qw, qx, qy, qz):
+    """R(q), body -> world, of a unit quaternion as a row-major 9-tuple
+    (:func:`swarmkit.dynamics.base.rotation_matrices`)."""
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz),
+        2.0 * (qx * qy - qw * qz),
+        2.0 * (qx * qz + qw * qy),
+        2.0 * (qx * qy + qw * qz),
+        1.0 - 2.0 * (qx * qx + qz * qz),
+        2.0 * (qy * qz - qw * qx),
+        2.0 * (qx * qz - qw * qy),
+        2.0 * (qy * qz + qw * qx),
+        1.0 - 2.0 * (qx * qx + qy * qy),
+    )
+
+
 @nb.njit(inline="always", error_model="numpy")
 def _derivative(x, u, kx, ky, kz, c):
     """Time derivative (17-tuple) of the physical entries ``x`` (17-tuple), eqs. 3.5-3.14.
@@ -224,15 +241,7 @@ def _derivative(x, u, kx, ky, kz, c):
     vx, vy, vz = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     wx, wy, wz = x[10], x[11], x[12]
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(qw, qx, qy, qz)
 
     cf, fmin, fmax = c[_CF], c[_FMIN], c[_FMAX]
     f1 = min(max(cf * x[13] * x[13], fmin), fmax)  # eq. 3.10
@@ -746,10 +755,7 @@ def _geometric_kernel(state, action, acc_max, gravity, mass, f_max, tilt_max, ga
             s = limit / max(horizontal, 1e-12)
             ax, ay = ax * s, ay * s
         w, x, y, z = state[i, 6], state[i, 7], state[i, 8], state[i, 9]
-        # R(q), body -> world (dynamics.base.rotation_matrices).
-        r00, r01, r02 = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
-        r10, r11, r12 = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
-        r20, r21, r22 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(w, x, y, z)
         thrust = mass * max(ax * r02 + ay * r12 + az * r22, 0.0)
         norm = math.sqrt(ax * ax + ay * ay + az * az)
         zx, zy, zz = ax / norm, ay / norm, az / norm
