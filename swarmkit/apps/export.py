@@ -12,6 +12,7 @@ import hashlib
 import inspect
 import json
 import os
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -550,55 +551,142 @@ def expand_policy(args: list[str]) -> list[str]:
 
 
 def policy_config(plain: dict[str, Any]) -> dict[str, Any]:
-    """The config a ``policy=<file.onnx>`` flight uses: the file's world, then the overrides.
+    """The config a flight of a trained policy uses: the world it trained in, then the overrides.
 
-    The world (``WORLD_KEYS``) comes from the config embedded in the file, so the file
-    flies where it was trained even where this swarmkit's defaults differ; every override
-    given on the command line (and the test flight's own, ``TEST_OVERRIDES``) is then
-    taken from the composed config, key by key. ``+experiment=`` restates the whole
-    config, so with it the composed config is used as it is.
+    The world (``WORLD_KEYS``) comes from what the policy trained with: for ``run=<dir>``
+    the run's own ``config.yaml``, for ``policy=<file.onnx>`` the config embedded in the
+    file. So a policy flies where it was trained even where today's config files say
+    otherwise (an experiment edited since, a default changed); every override given on
+    the command line (and the test flight's own, ``TEST_OVERRIDES``) is then taken from
+    the composed config, key by key. ``+experiment=`` restates the whole config, so with
+    it the composed config is used as it is. Where today's files would have flown the
+    policy differently, one line on stderr names the settings.
     """
-    policy = plain.get("policy")
-    if policy in (None, "onnx") or plain.get("run") is not None:
-        return plain
     from hydra.core.hydra_config import HydraConfig
 
-    info = read_interface(Path(str(policy)))
+    from swarmkit.core.config import compose
+    from swarmkit.core.env import to_plain
+
+    run, policy = plain.get("run"), plain.get("policy")
+    if run is not None:
+        embedded, replayed = run_config(Path(str(run)))
+        source = f"run={run} flies the config it trained with ({Path(str(run)) / 'config.yaml'})"
+    elif policy not in (None, "onnx"):
+        info = read_interface(Path(str(policy)))
+        embedded, replayed = info["config"], list(info["overrides"])
+        source = f"policy={policy} flies the config embedded in the file"
+    else:
+        return plain
     given = list(HydraConfig.get().overrides.task)
-    replayed = list(info["overrides"])
-    user = given[len(replayed) :] if given[: len(replayed)] == replayed else given
-    return flight_config(plain, info["config"], user)
+    typed = given[len(replayed) :] if given[: len(replayed)] == replayed else given
+    out = flight_config(plain, embedded, typed, baseline=to_plain(compose(replayed)))
+    line = drift_line(source, plain, out)
+    if line:
+        print(line, file=sys.stderr)
+    return out
+
+
+def drift_line(
+    source: str,
+    composed: Mapping[str, Any],
+    flown: Mapping[str, Any],
+    keys: Sequence[str] = WORLD_KEYS,
+) -> str | None:
+    """A line naming the settings under ``keys`` where ``flown`` (what the policy trained
+    with) differs from ``composed`` (what today's config files give), or None where they
+    agree."""
+    changed = differences(
+        {k: composed[k] for k in keys if k in composed},
+        {k: flown[k] for k in keys if k in flown},
+    )
+    if not changed:
+        return None
+    shown = ", ".join(changed[:DRIFT_SHOWN]) + (
+        f" and {len(changed) - DRIFT_SHOWN} more" if len(changed) > DRIFT_SHOWN else ""
+    )
+    return (
+        f"note: {source}; today's config files differ on {shown}; give a setting as an "
+        "override to use today's value"
+    )
+
+
+DRIFT_SHOWN = 6  # settings named in the drift line; the rest are counted
+
+
+def differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
+    """The dotted paths where config ``a`` differs from ``b`` (what a policy trained with),
+    each with both values: ``'sensor.max_range (today 8.0, trained 6.0)'``."""
+    out = []
+    for path in diff_paths(a, b):
+        now, then = _at(a, path), _at(b, path)
+        name = ".".join(map(str, path))
+        if then is _MISSING:
+            out.append(f"{name} (today {now!r}, trained without it)")
+        elif now is _MISSING:
+            out.append(f"{name} (today without it, trained {then!r})")
+        else:
+            out.append(f"{name} (today {now!r}, trained {then!r})")
+    return out
+
+
+def diff_paths(a: Any, b: Any, path: tuple = ()) -> list[tuple]:
+    """The key paths where two plain configs differ, each down to its leaf or to the
+    first key that one of them lacks."""
+    if not (isinstance(a, Mapping) and isinstance(b, Mapping)):
+        return [] if a == b else [path]
+    out: list[tuple] = []
+    for key in sorted(set(a) | set(b), key=str):
+        if key in a and key in b:
+            out.extend(diff_paths(a[key], b[key], (*path, key)))
+        else:
+            out.append((*path, key))
+    return out
 
 
 def flight_config(
-    composed: Mapping[str, Any], embedded: Mapping[str, Any], overrides: Sequence[str]
+    composed: Mapping[str, Any],
+    embedded: Mapping[str, Any],
+    overrides: Sequence[str],
+    keys: Sequence[str] = WORLD_KEYS,
+    baseline: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """``composed`` with its ``WORLD_KEYS`` from ``embedded``, except where ``overrides``
-    (Hydra syntax) set a key: that key keeps the composed value, or stays deleted."""
+    """``composed`` with its ``keys`` from ``embedded``, except what ``overrides`` (Hydra
+    syntax) change: a key they set keeps the composed value, or stays deleted.
+
+    ``baseline`` is the config composed without ``overrides``: a setting where it and
+    ``composed`` differ changed through them (an interpolation that reads the key an
+    override set, a group's default) and keeps the composed value too.
+    """
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     parsed = OverridesParser.create().parse_overrides(list(overrides))
     if any(o.key_or_group == "experiment" for o in parsed):
         return dict(composed)
     out = copy.deepcopy(dict(composed))
-    for key in WORLD_KEYS:
+    for key in keys:
         if key in embedded:
             out[key] = copy.deepcopy(embedded[key])
-    for o in parsed:
-        path = o.key_or_group.split(".")
-        if path[0] in WORLD_KEYS:
-            _copy_at(composed, out, path)
+    changed = [o.key_or_group.split(".") for o in parsed]
+    if baseline is not None:
+        changed += [list(p) for p in diff_paths(composed, baseline)]
+    for path in changed:
+        if path[0] in keys:
+            copy_at(composed, out, path)
     return out
 
 
-def _copy_at(src: Mapping[str, Any], dst: dict[str, Any], path: list[str]) -> None:
-    """``dst[path] = src[path]``, or delete ``dst[path]`` where ``src`` has none."""
-    node: Any = src
+def _at(tree: Any, path: Sequence[Any]) -> Any:
+    """``tree[path[0]][path[1]]...``, or ``_MISSING``."""
     for k in path:
-        if not isinstance(node, Mapping) or k not in node:
-            node = _MISSING
-            break
-        node = node[k]
+        if not isinstance(tree, Mapping) or k not in tree:
+            return _MISSING
+        tree = tree[k]
+    return tree
+
+
+def copy_at(src: Mapping[str, Any], dst: dict[str, Any], path: Sequence[Any]) -> None:
+    """``dst[path] = src[path]``, or delete ``dst[path]`` where ``src`` has none."""
+    node = _at(src, path)
     target = dst
     for k in path[:-1]:
         if not isinstance(target.get(k), dict):
@@ -631,7 +719,7 @@ def default_out(model_path: Path) -> Path:
     return model_path.with_suffix(".onnx")
 
 
-def run_config(run_dir: Path) -> tuple[dict[str, Any], list[str]]:
+def run_config(run_dir: Path, key: str = "run") -> tuple[dict[str, Any], list[str]]:
     """A run's resolved config (``config.yaml``, what it trained with) and its overrides."""
     import yaml
 
@@ -639,7 +727,7 @@ def run_config(run_dir: Path) -> tuple[dict[str, Any], list[str]]:
     from swarmkit.core.config import compose
     from swarmkit.core.env import to_plain
 
-    overrides = run_overrides(run_dir, "run")
+    overrides = run_overrides(run_dir, key)
     resolved = run_dir / "config.yaml"
     if resolved.is_file():
         try:

@@ -11,6 +11,7 @@ one table and writes one ``eval.json`` holding every case's metrics.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -75,23 +76,39 @@ SUITE_RULES = tuple(
 )
 
 
-def episodes_of_case(rest: list[str], common: list[str], over: list[str]) -> Any:
-    """The config of one case: the flyer's (``rest``: its run's overrides or the typed
-    ones) with the case's overrides, and the case's episodes from the suite alone."""
-    from omegaconf import OmegaConf
+def episodes_of_case(
+    rest: list[str], common: list[str], over: list[str], run_dir: Path | None = None
+) -> tuple[dict[str, Any], str | None]:
+    """The plain config of one case: the flyer's (``rest``: its run's overrides, then the
+    typed ones) with the case's overrides, and the case's episodes from the suite alone.
 
-    cfg = compose([*rest, *common, *over])
-    episode = compose([*common, *over])
-    for key in EPISODE_KEYS:
-        OmegaConf.update(cfg, key, OmegaConf.select(episode, key), merge=False)
-    return cfg
+    A run flies the config it trained with (its ``config.yaml``) except what the typed
+    overrides or the case change, as ``swarmkit eval run=`` does; the second value names
+    the settings where today's config files would have flown it otherwise.
+    """
+    from swarmkit.apps.export import copy_at, drift_line, flight_config, run_config
+    from swarmkit.core.env import to_plain
+
+    today = to_plain(compose([*rest, *common, *over]))
+    flown = today
+    if run_dir is not None:
+        embedded, replayed = run_config(run_dir)
+        typed = rest[len(replayed) :] if rest[: len(replayed)] == replayed else rest
+        baseline = to_plain(compose(replayed))
+        flown = flight_config(today, embedded, [*typed, *common, *over], baseline=baseline)
+    episode = to_plain(compose([*common, *over]))
+    for plain in (today, flown):
+        for key in EPISODE_KEYS:
+            copy_at(episode, plain, key.split("."))
+    source = f"run={run_dir} flies the config it trained with ({run_dir}/config.yaml)"
+    return flown, drift_line(source, today, flown) if run_dir is not None else None
 
 
 def run_suite(args: list[str], run_dir: Path | None) -> int:
     """Fly every case of the suite named in ``args`` and report them together."""
     from swarmkit.apps.evaluate import describe_worlds, episodes_config, rollout, summarize
     from swarmkit.apps.runs import actor, check_actor
-    from swarmkit.core.env import SwarmVecEnv, to_plain
+    from swarmkit.core.env import SwarmVecEnv
 
     name = [a for a in args if a.startswith("suite=")][-1].split("=", 1)[1]
     rest = [a for a in args if not a.startswith(("suite=", "hydra."))]
@@ -104,14 +121,18 @@ def run_suite(args: list[str], run_dir: Path | None) -> int:
     out_dir = base / f"{stamp}_{Path(name).stem}"
     # Compose every case and build its world before flying any, so that a bad case (a
     # misspelt key, a missing mesh file) fails in seconds, not after the others flew.
-    plains = {}
+    plains, drift = {}, {}
     for case, over in cases.items():
         try:
-            plains[case] = to_plain(episodes_of_case(rest, common, over))
+            plains[case], line = episodes_of_case(rest, common, over, run_dir)
+            if line:
+                drift.setdefault(line, []).append(case)
             SwarmVecEnv(episodes_config(plains[case], 1)).close()
         except ConfigError as exc:
             raise ConfigError(f"suite case {case!r}: {exc}") from exc
         check_actor(plains[case], "eval")
+    for line, which in drift.items():
+        print(f"{line} (cases: {', '.join(which)})", file=sys.stderr)
     results: dict[str, Any] = {}
     who = ""
     for case, plain in plains.items():

@@ -8,6 +8,7 @@ The run directory is Hydra's output folder: ``runs/train/<date_time>``.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -558,6 +559,34 @@ def train_command(args: list[str]) -> int:
     return run_hydra_app("train", _train_task, args)
 
 
+def as_started(cfg: Any, run_dir: Path) -> dict[str, Any]:
+    """A resumed run's config: the one it started with (its ``config.yaml``), with the
+    settings typed at the resume (``train.max_minutes=...``) on top.
+
+    Today's config files may differ from the run's first launch (an experiment edited
+    since); a resume trains on with what the run started with, and one line on stderr
+    names what today's files would have changed.
+    """
+    from hydra.core.hydra_config import HydraConfig
+
+    from swarmkit.apps.export import drift_line, flight_config, run_config
+    from swarmkit.core.config import compose
+    from swarmkit.core.env import to_plain
+
+    composed = to_plain(cfg)
+    started, replayed = run_config(run_dir, "resume")
+    given = list(HydraConfig.get().overrides.task)
+    typed = given[len(replayed) :] if given[: len(replayed)] == replayed else given
+    keys = sorted(set(started) | set(composed))
+    out = flight_config(composed, started, typed, keys, to_plain(compose(replayed)))
+    line = drift_line(
+        f"resume={run_dir} trains on with the config it started with", composed, out, keys
+    )
+    if line:
+        print(line, file=sys.stderr)
+    return out
+
+
 LOCK = "train.lock"  # in a run directory while a training writes to it; holds its pid
 
 
@@ -596,7 +625,8 @@ def _train_task(cfg: Any) -> None:
                 # per-track settings); this is what the run trained with, written once
                 # by its first launch.
                 write_text(resolved, OmegaConf.to_yaml(cfg, resolve=True))
-            final = train(cfg, run_dir, resume=cfg.get("resume") is not None)
+            resume = cfg.get("resume") is not None
+            final = train(as_started(cfg, run_dir) if resume else cfg, run_dir, resume)
     except LockHeld as exc:
         # Another training took the folder after the check before Hydra started: this
         # launch's record goes, the other's files stay.

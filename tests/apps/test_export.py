@@ -3,6 +3,7 @@ through ``eval`` and ``record``, its latency and its refusals, on a policy train
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import shutil
@@ -307,6 +308,13 @@ def test_a_files_world_comes_from_its_config_and_overrides_change_it():
     assert out["world"] == composed["world"] and out["sensor"] == {"name": "lidar"}
     # An experiment restates everything: the composed config stands.
     assert flight_config(composed, embedded, ["+experiment=lidar"]) == composed
+    # A setting the overrides changed without naming it (an interpolation reading
+    # world.track) is theirs too: the baseline, composed without them, tells.
+    baseline = copy.deepcopy(composed)
+    baseline["env"]["max_steps"], baseline["world"]["track"] = 600, "line"
+    out = flight_config(composed, embedded, ["world.track=1"], baseline=baseline)
+    assert (out["env"]["max_steps"], out["world"]["track"]) == (25, "1")
+    assert out["env"]["n_agents"] == 2 and out["world"]["flight_height"] == 1.5
 
 
 @pytest.mark.slow

@@ -87,23 +87,52 @@ def test_a_case_naming_a_missing_mesh_fails_before_any_case_flies(tmp_path):
 
 def test_a_case_flies_the_suites_world_whatever_the_run_trained_on():
     from swarmkit.apps.suite import episodes_of_case
-    from swarmkit.core.env import to_plain
 
     _, common, cases = load_suite("heldout")
     # `generalize` trains on 80 to 120 columns with 0.1 m start noise: a forest case must
     # not inherit the column count (the forest has no such parameter), and the column
     # case flies its own 100 columns, as a controller does.
     run = ["+experiment=generalize"]
-    forest = episodes_of_case(run, common, cases["forest_track_3"])
-    columns = episodes_of_case(run, common, cases["columns"])
-    alone = episodes_of_case(["controller=boids"], common, cases["columns"])
-    assert "n_columns" not in forest.world and str(forest.world.track) == "3"
-    assert columns.world == alone.world and columns.world.n_columns == 100
-    assert columns.env.start_jitter == alone.env.start_jitter == 0.0
+    forest, _ = episodes_of_case(run, common, cases["forest_track_3"])
+    columns, _ = episodes_of_case(run, common, cases["columns"])
+    alone, _ = episodes_of_case(["controller=boids"], common, cases["columns"])
+    assert "n_columns" not in forest["world"] and str(forest["world"]["track"]) == "3"
+    assert columns["world"] == alone["world"] and columns["world"]["n_columns"] == 100
+    assert columns["env"]["start_jitter"] == alone["env"]["start_jitter"] == 0.0
     # The policy's side stays the run's: 12 sectors in point form, three neighbours.
-    assert (columns.sensor.n_sectors, columns.sensor.sector_obs) == (12, "point")
-    assert columns.sensor.n_neighbours == 3 and alone.sensor.name == "full_state"
-    assert to_plain(forest)["world"]["name"] == "forest"
+    assert (columns["sensor"]["n_sectors"], columns["sensor"]["sector_obs"]) == (12, "point")
+    assert columns["sensor"]["n_neighbours"] == 3 and alone["sensor"]["name"] == "full_state"
+    assert forest["world"]["name"] == "forest"
+
+
+def test_a_run_flies_every_case_with_the_sensor_it_trained_with(tmp_path):
+    import yaml
+
+    from swarmkit.apps.suite import episodes_of_case
+    from swarmkit.core.config import compose
+    from swarmkit.core.env import to_plain
+
+    # A `generalize` run made before its experiment gave 12 sectors and a waypoint range:
+    # its record says 6 sectors and has no waypoint_range at all.
+    run = ["+experiment=generalize", "seed=1"]
+    config = to_plain(compose(run))
+    config["sensor"]["n_sectors"] = 6
+    del config["sensor"]["waypoint_range"]
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(run))
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
+    _, common, cases = load_suite("heldout")
+    flown, drift = episodes_of_case(run, common, cases["columns"], tmp_path)
+    assert flown["sensor"]["n_sectors"] == 6 and "waypoint_range" not in flown["sensor"]
+    assert "sensor.n_sectors (today 12, trained 6)" in drift
+    assert "sensor.waypoint_range (today 8.0, trained without it)" in drift
+    assert flown["world"]["n_columns"] == 100  # the case's world, as for every flyer
+    # A typed override is the user's: it flies, and no note names it.
+    flown, drift = episodes_of_case(
+        [*run, "sensor.n_sectors=12"], common, cases["columns"], tmp_path
+    )
+    assert flown["sensor"]["n_sectors"] == 12 and "n_sectors" not in drift
+    assert "waypoint_range" in drift
 
 
 def test_world_settings_typed_with_a_suite_are_refused(tmp_path):

@@ -112,6 +112,24 @@ def test_resume_continues_the_step_count(run_dir):
     assert (run_dir / ".hydra" / "overrides.yaml").read_text().count("resume=") == 0
 
 
+def test_resume_trains_on_with_the_config_the_run_started_with(run_dir, tmp_path):
+    import yaml
+
+    # As if the experiment had been edited since the first launch: the run started with
+    # 1024 steps more than it has trained, today's files give 2048, which it has done.
+    run = _copy_run(run_dir, tmp_path)
+    done = _checkpoints(run)[-1]
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    assert config["train"]["total_timesteps"] == 2048 <= done
+    config["train"]["total_timesteps"] = done + 1024
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
+    out = swarmkit("train", f"resume={run}", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert f"at {done} steps" in out.stdout and _checkpoints(run)[-1] == done + 1024
+    (note,) = [ln for ln in out.stderr.splitlines() if ln.startswith("note: resume=")]
+    assert f"train.total_timesteps (today 2048, trained {done + 1024})" in note
+
+
 def test_a_checkpoint_path_flies_with_its_own_normalization(run_dir, tmp_path):
     from swarmkit.apps.runs import model_files
     from swarmkit.core.errors import ConfigError
@@ -175,6 +193,32 @@ def test_eval_of_the_run_writes_eval_json(run_dir):
     counted = {r: n for r, n in report["end_reasons"].items() if n}
     assert counted == {r: reasons.count(r) for r in set(reasons)}
     assert report["n_agents"] == 2
+
+
+def test_eval_flies_the_config_the_run_trained_with(run_dir, tmp_path):
+    import yaml
+
+    # As if the experiment had been edited since the run: it trained 20-step episodes
+    # (0.4 s), today's files give 600.
+    run = _copy_run(run_dir, tmp_path)
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    assert config["env"]["max_steps"] == 600 and config["env"]["dt"] == 0.02
+    config["env"]["max_steps"] = 20
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
+    lengths = {}
+    for extra in ([], ["env.max_steps=30"]):
+        before = set(run.glob("eval/*/eval.json"))
+        out = swarmkit("eval", f"run={run}", "episodes=4", *extra, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr[-3000:]
+        (path,) = set(run.glob("eval/*/eval.json")) - before
+        episodes = json.loads(path.read_text())["episodes"]
+        lengths[tuple(extra)] = [round(e["time_s"] / 0.02) for e in episodes]
+        drift = [ln for ln in out.stderr.splitlines() if ln.startswith("note: run=")]
+        named = "env.max_steps (today 600, trained 20)"
+        assert (named in drift[0]) if not extra else drift == []
+    # No episode of a 0.4 s flight lands: every one flies to its step limit.
+    assert lengths[()] == [20] * 4
+    assert lengths[("env.max_steps=30",)] == [30] * 4  # a typed override wins
 
 
 def test_eval_of_a_controller_on_an_easy_track_succeeds(tmp_path):
@@ -473,6 +517,17 @@ def test_resume_names_a_damaged_checkpoint(run_dir, tmp_path):
     newest.write_bytes(b"PK\x03\x04 cut short")
     out = swarmkit("train", f"resume={run}", cwd=tmp_path)
     assert one_line(out).startswith(f"error: resume={run}: cannot load the model {newest}: ")
+
+
+def test_a_damaged_run_config_is_one_line(run_dir, tmp_path):
+    run = _copy_run(run_dir, tmp_path)
+    (run / "config.yaml").write_text("env: {n_agents: 2\n")
+    for command in (["eval", f"run={run}", "episodes=2"], ["train", f"resume={run}"]):
+        line = one_line(swarmkit(*command, cwd=tmp_path))
+        assert line.startswith(f"error: {run / 'config.yaml'}: not readable YAML (")
+    (run / "config.yaml").write_text("- a list\n")
+    line = one_line(swarmkit("eval", f"run={run}", "episodes=2", cwd=tmp_path))
+    assert line == f"error: {run / 'config.yaml'}: expected a mapping, got list"
 
 
 @pytest.mark.parametrize(
