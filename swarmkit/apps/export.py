@@ -564,26 +564,60 @@ def policy_config(plain: dict[str, Any]) -> dict[str, Any]:
     """
     from hydra.core.hydra_config import HydraConfig
 
-    from swarmkit.core.config import compose
-    from swarmkit.core.env import to_plain
-
     run, policy = plain.get("run"), plain.get("policy")
     if run is not None:
-        embedded, replayed = run_config(Path(str(run)))
-        source = f"run={run} flies the config it trained with ({Path(str(run)) / 'config.yaml'})"
+        trained = Trained.of_run(Path(str(run)))
     elif policy not in (None, "onnx"):
         info = read_interface(Path(str(policy)))
-        embedded, replayed = info["config"], list(info["overrides"])
         source = f"policy={policy} flies the config embedded in the file"
+        trained = Trained.of(info["config"], list(info["overrides"]), source)
     else:
         return plain
-    given = list(HydraConfig.get().overrides.task)
-    typed = given[len(replayed) :] if given[: len(replayed)] == replayed else given
-    out = flight_config(plain, embedded, typed, baseline=to_plain(compose(replayed)))
-    line = drift_line(source, plain, out)
+    out = trained.pin(plain, list(HydraConfig.get().overrides.task))
+    line = drift_line(trained.source, plain, out)
     if line:
         print(line, file=sys.stderr)
     return out
+
+
+@dataclass(frozen=True)
+class Trained:
+    """What a policy trained with: its resolved ``config``, the ``overrides`` that composed
+    it, those overrides composed with today's config files (``today``), and where it
+    comes from in words (``source``, for the note on what today's files would change)."""
+
+    config: dict[str, Any]
+    overrides: list[str]
+    today: dict[str, Any]
+    source: str
+
+    @classmethod
+    def of(cls, config: dict[str, Any], overrides: list[str], source: str) -> Trained:
+        from swarmkit.core.config import compose
+        from swarmkit.core.env import to_plain
+
+        return cls(config, overrides, to_plain(compose(overrides)), source)
+
+    @classmethod
+    def of_run(cls, run_dir: Path, key: str = "run") -> Trained:
+        """A run's: its ``config.yaml`` and ``.hydra/overrides.yaml``, for ``key=<run_dir>``
+        (``run``: a flight of it; ``resume``: its training going on)."""
+        config, overrides = run_config(run_dir, key)
+        does = (
+            "trains on with the config it started"
+            if key == "resume"
+            else "flies the config it trained"
+        )
+        return cls.of(config, overrides, f"{key}={run_dir} {does} with ({run_dir / 'config.yaml'})")
+
+    def pin(
+        self, composed: Mapping[str, Any], given: Sequence[str], keys: Sequence[str] = WORLD_KEYS
+    ) -> dict[str, Any]:
+        """``composed`` (from ``given``: these overrides, then the user's) with its ``keys``
+        as trained, except what the user's overrides change."""
+        n = len(self.overrides)
+        typed = list(given[n:]) if list(given[:n]) == self.overrides else list(given)
+        return flight_config(composed, self.config, typed, keys, self.today)
 
 
 def drift_line(

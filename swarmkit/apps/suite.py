@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from swarmkit.apps.export import Trained
 from swarmkit.apps.overrides import Rule
 from swarmkit.core.config import compose, conf_dir
 from swarmkit.core.errors import ConfigError
@@ -77,31 +78,26 @@ SUITE_RULES = tuple(
 
 
 def episodes_of_case(
-    rest: list[str], common: list[str], over: list[str], run_dir: Path | None = None
+    rest: list[str], common: list[str], over: list[str], trained: Trained | None = None
 ) -> tuple[dict[str, Any], str | None]:
     """The plain config of one case: the flyer's (``rest``: its run's overrides, then the
     typed ones) with the case's overrides, and the case's episodes from the suite alone.
 
-    A run flies the config it trained with (its ``config.yaml``) except what the typed
-    overrides or the case change, as ``swarmkit eval run=`` does; the second value names
-    the settings where today's config files would have flown it otherwise.
+    A run (``trained``) flies the config it trained with except what the typed overrides
+    or the case change, as ``swarmkit eval run=`` does; the second value names the
+    settings where today's config files would have flown it otherwise.
     """
-    from swarmkit.apps.export import copy_at, drift_line, flight_config, run_config
+    from swarmkit.apps.export import copy_at, drift_line
     from swarmkit.core.env import to_plain
 
-    today = to_plain(compose([*rest, *common, *over]))
-    flown = today
-    if run_dir is not None:
-        embedded, replayed = run_config(run_dir)
-        typed = rest[len(replayed) :] if rest[: len(replayed)] == replayed else rest
-        baseline = to_plain(compose(replayed))
-        flown = flight_config(today, embedded, [*typed, *common, *over], baseline=baseline)
+    given = [*rest, *common, *over]
+    today = to_plain(compose(given))
+    flown = today if trained is None else trained.pin(today, given)
     episode = to_plain(compose([*common, *over]))
     for plain in (today, flown):
         for key in EPISODE_KEYS:
             copy_at(episode, plain, key.split("."))
-    source = f"run={run_dir} flies the config it trained with ({run_dir}/config.yaml)"
-    return flown, drift_line(source, today, flown) if run_dir is not None else None
+    return flown, drift_line(trained.source, today, flown) if trained else None
 
 
 def run_suite(args: list[str], run_dir: Path | None) -> int:
@@ -121,10 +117,11 @@ def run_suite(args: list[str], run_dir: Path | None) -> int:
     out_dir = base / f"{stamp}_{Path(name).stem}"
     # Compose every case and build its world before flying any, so that a bad case (a
     # misspelt key, a missing mesh file) fails in seconds, not after the others flew.
+    trained = Trained.of_run(run_dir) if run_dir else None
     plains, drift = {}, {}
     for case, over in cases.items():
         try:
-            plains[case], line = episodes_of_case(rest, common, over, run_dir)
+            plains[case], line = episodes_of_case(rest, common, over, trained)
             if line:
                 drift.setdefault(line, []).append(case)
             SwarmVecEnv(episodes_config(plains[case], 1)).close()

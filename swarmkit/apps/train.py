@@ -569,19 +569,14 @@ def as_started(cfg: Any, run_dir: Path) -> dict[str, Any]:
     """
     from hydra.core.hydra_config import HydraConfig
 
-    from swarmkit.apps.export import drift_line, flight_config, run_config
-    from swarmkit.core.config import compose
+    from swarmkit.apps.export import Trained, drift_line
     from swarmkit.core.env import to_plain
 
     composed = to_plain(cfg)
-    started, replayed = run_config(run_dir, "resume")
-    given = list(HydraConfig.get().overrides.task)
-    typed = given[len(replayed) :] if given[: len(replayed)] == replayed else given
-    keys = sorted(set(started) | set(composed))
-    out = flight_config(composed, started, typed, keys, to_plain(compose(replayed)))
-    line = drift_line(
-        f"resume={run_dir} trains on with the config it started with", composed, out, keys
-    )
+    started = Trained.of_run(run_dir, "resume")
+    keys = sorted(set(started.config) | set(composed))
+    out = started.pin(composed, list(HydraConfig.get().overrides.task), keys)
+    line = drift_line(started.source, composed, out, keys)
     if line:
         print(line, file=sys.stderr)
     return out

@@ -108,6 +108,7 @@ def test_a_case_flies_the_suites_world_whatever_the_run_trained_on():
 def test_a_run_flies_every_case_with_the_sensor_it_trained_with(tmp_path):
     import yaml
 
+    from swarmkit.apps.export import Trained
     from swarmkit.apps.suite import episodes_of_case
     from swarmkit.core.config import compose
     from swarmkit.core.env import to_plain
@@ -122,14 +123,16 @@ def test_a_run_flies_every_case_with_the_sensor_it_trained_with(tmp_path):
     (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(run))
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
     _, common, cases = load_suite("heldout")
-    flown, drift = episodes_of_case(run, common, cases["columns"], tmp_path)
+    trained = Trained.of_run(tmp_path)
+    flown, drift = episodes_of_case(run, common, cases["columns"], trained)
+    assert drift.startswith(f"note: run={tmp_path} flies the config it trained with (")
     assert flown["sensor"]["n_sectors"] == 6 and "waypoint_range" not in flown["sensor"]
     assert "sensor.n_sectors (today 12, trained 6)" in drift
     assert "sensor.waypoint_range (today 8.0, trained without it)" in drift
     assert flown["world"]["n_columns"] == 100  # the case's world, as for every flyer
     # A typed override is the user's: it flies, and no note names it.
     flown, drift = episodes_of_case(
-        [*run, "sensor.n_sectors=12"], common, cases["columns"], tmp_path
+        [*run, "sensor.n_sectors=12"], common, cases["columns"], trained
     )
     assert flown["sensor"]["n_sectors"] == 12 and "n_sectors" not in drift
     assert "waypoint_range" in drift
