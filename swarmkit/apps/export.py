@@ -573,11 +573,7 @@ def policy_config(plain: dict[str, Any]) -> dict[str, Any]:
         trained = Trained.of(info["config"], list(info["overrides"]), source)
     else:
         return plain
-    out = trained.pin(plain, list(HydraConfig.get().overrides.task))
-    line = drift_line(trained.source, plain, out)
-    if line:
-        print(line, file=sys.stderr)
-    return out
+    return trained.fly(plain, list(HydraConfig.get().overrides.task))
 
 
 @dataclass(frozen=True)
@@ -618,6 +614,16 @@ class Trained:
         n = len(self.overrides)
         typed = list(given[n:]) if list(given[:n]) == self.overrides else list(given)
         return flight_config(composed, self.config, typed, keys, self.today)
+
+    def fly(
+        self, composed: Mapping[str, Any], given: Sequence[str], keys: Sequence[str] = WORLD_KEYS
+    ) -> dict[str, Any]:
+        """:meth:`pin`, with the note on stderr where today's files would have differed."""
+        out = self.pin(composed, given, keys)
+        line = drift_line(self.source, composed, out, keys)
+        if line:
+            print(line, file=sys.stderr)
+        return out
 
 
 def drift_line(

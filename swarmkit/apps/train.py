@@ -8,7 +8,6 @@ The run directory is Hydra's output folder: ``runs/train/<date_time>``.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -569,17 +568,13 @@ def as_started(cfg: Any, run_dir: Path) -> dict[str, Any]:
     """
     from hydra.core.hydra_config import HydraConfig
 
-    from swarmkit.apps.export import Trained, drift_line
+    from swarmkit.apps.export import Trained
     from swarmkit.core.env import to_plain
 
     composed = to_plain(cfg)
     started = Trained.of_run(run_dir, "resume")
     keys = sorted(set(started.config) | set(composed))
-    out = started.pin(composed, list(HydraConfig.get().overrides.task), keys)
-    line = drift_line(started.source, composed, out, keys)
-    if line:
-        print(line, file=sys.stderr)
-    return out
+    return started.fly(composed, list(HydraConfig.get().overrides.task), keys)
 
 
 LOCK = "train.lock"  # in a run directory while a training writes to it; holds its pid
