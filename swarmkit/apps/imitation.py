@@ -108,10 +108,14 @@ class Regression:
         obs_dim = policy.observation_space.shape[0]
         self.samples = Samples(params.buffer, obs_dim, policy.action_space.shape[0])
 
-    def fit(self, updates: int) -> float:
-        """``updates`` gradient steps on minibatches from the buffer; their mean loss."""
+    def fit(self, updates: int, learning_rate: float | None = None) -> float:
+        """``updates`` gradient steps on minibatches from the buffer, at ``learning_rate``
+        when given; their mean loss."""
         import torch
 
+        if learning_rate is not None:
+            for group in self.optimizer.param_groups:
+                group["lr"] = learning_rate
         losses = []
         self.policy.set_training_mode(True)
         for _ in range(updates):
@@ -196,7 +200,9 @@ def imitate(
             if not callback.on_step():
                 return False
         callback.on_rollout_end()
-        model.logger.record("imitation/loss", regression.fit(params.updates))
+        rate = params.regression_rate(model.num_timesteps)
+        model.logger.record("imitation/loss", regression.fit(params.updates, rate))
+        model.logger.record("imitation/learning_rate", rate)
         model.logger.record("imitation/teacher_share", share)
         model.logger.record("imitation/samples", regression.samples.size)
         model.logger.dump(step=model.num_timesteps)

@@ -95,7 +95,9 @@ class ImitationParams:
     steps: int = 10_000_000
     # Fraction of the phase over which the teacher's share of worlds falls from 1 to 0.
     teacher_share_span: float = 0.5
-    learning_rate: float = 1e-3  # Adam step size of the regression
+    learning_rate: float = 1e-3  # Adam step size of the regression at the phase's start
+    # Linear decay over the phase to this step size; null: learning_rate throughout.
+    learning_rate_final: float | None = None
     batch_size: int = 4096  # samples per gradient step
     updates: int = 8  # gradient steps after each rollout of algo.n_steps steps
     buffer: int = 2_000_000  # most recent samples kept for the regression
@@ -120,6 +122,8 @@ class ImitationParams:
             "a fraction of the phase in [0, 1]",
         )
         require(self.learning_rate > 0, "learning_rate", self.learning_rate, "must be positive")
+        final = self.learning_rate_final
+        require(final is None or final > 0, "learning_rate_final", final, "must be > 0, or null")
         require(self.batch_size >= 1, "batch_size", self.batch_size, "must be at least 1")
         require(self.updates >= 1, "updates", self.updates, "must be at least 1")
         require(
@@ -132,6 +136,13 @@ class ImitationParams:
         require(self.action_noise >= 0, "action_noise", self.action_noise, "a std >= 0")
         require(self.label_every >= 1, "label_every", self.label_every, "must be at least 1")
         require(self.anchor_updates >= 0, "anchor_updates", self.anchor_updates, "must be >= 0")
+
+    def regression_rate(self, done: int) -> float:
+        """The regression's step size ``done`` agent-steps into the phase."""
+        if self.learning_rate_final is None or self.steps <= 0:
+            return self.learning_rate
+        progress = min(1.0, done / self.steps)
+        return self.learning_rate + (self.learning_rate_final - self.learning_rate) * progress
 
     def teacher_share(self, done: int) -> float:
         """The probability that a world is flown by the teacher, ``done`` steps into training."""

@@ -28,6 +28,14 @@ def test_the_teachers_share_of_worlds_falls_linearly_over_its_span():
     assert ImitationParams(teacher="boids", teacher_share_span=0.0).teacher_share(0) == 0.0
 
 
+def test_the_regressions_step_size_falls_linearly_over_the_phase():
+    p = ImitationParams(teacher="boids", steps=1000, learning_rate=1e-3, learning_rate_final=1e-4)
+    # 1e-3 at the start, halfway 5.5e-4, 1e-4 at the phase's end and after it.
+    rates = [p.regression_rate(n) for n in (0, 500, 1000, 2000)]
+    assert rates == pytest.approx([1e-3, 5.5e-4, 1e-4, 1e-4], rel=1e-12)
+    assert ImitationParams(teacher="boids").regression_rate(5_000_000) == 1e-3  # constant
+
+
 def test_flown_actions_mix_teacher_and_policy_and_add_the_noise_to_both():
     from swarmkit.apps.imitation import flown_actions
 
@@ -171,6 +179,10 @@ def test_the_anchor_keeps_ppo_near_the_teacher(tmp_path):
             "train.imitation={teacher:planner,steps:1024,label_every:0}",
             "train.imitation.label_every=0: must be at least 1",
         ),
+        (
+            "train.imitation={teacher:waypoint,steps:1024,learning_rate_final:0}",
+            "train.imitation.learning_rate_final=0.0: must be > 0, or null",
+        ),
     ],
 )
 def test_a_bad_imitation_is_refused_in_one_line(tmp_path, override, message):
@@ -204,12 +216,13 @@ def test_a_run_stopped_while_imitating_resumes_the_phase_then_ppo(tmp_path):
 def test_a_stateless_teacher_labels_every_few_steps_once_it_flies_no_world(tmp_path):
     # 2048 agent-steps of 16 agents: 128 env steps. With no world flown by the teacher
     # (share span 0) and label_every 4, the planner labels steps 0, 4, ..., 124: 32 of
-    # them, 16 samples each, 512 in the buffer at the end (not 2048).
+    # them, 16 samples each, 512 in the buffer at the end (not 2048). The regression's
+    # step size falls from 1e-3 to 1e-4 over the 2048 steps of the phase.
     out = swarmkit(
         "train", *(a for a in TINY if not a.startswith("train.total_timesteps")),
         "train.total_timesteps=2048",
         "train.imitation={teacher:planner,steps:2048,label_every:4,teacher_share_span:0,"
-        "batch_size:256,buffer:4096,updates:2}",
+        "batch_size:256,buffer:4096,updates:2,learning_rate:0.001,learning_rate_final:0.0001}",
         cwd=tmp_path,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
@@ -220,3 +233,7 @@ def test_a_stateless_teacher_labels_every_few_steps_once_it_flies_no_world(tmp_p
     samples = [e.value for e in acc.Scalars("imitation/samples")]
     # One dump per rollout of 32 steps, 8 labelled: 128, 256, 384, 512.
     assert samples == [128.0, 256.0, 384.0, 512.0]
+    # Each rollout's fit at the step size of the steps done by then, 512 to 2048 of 2048:
+    # 1e-3 - 9e-4 * (0.25, 0.5, 0.75, 1).
+    rates = [e.value for e in acc.Scalars("imitation/learning_rate")]
+    assert rates == pytest.approx([7.75e-4, 5.5e-4, 3.25e-4, 1e-4], rel=1e-6)
