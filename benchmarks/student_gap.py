@@ -7,6 +7,8 @@ there) and asks the teacher for its action in every state the policy flies into,
 labels DAgger would give there. It prints:
 
 - success by the number of waypoints on the episode's track;
+- per action entry, the variance of the policy's actions and of the teacher's labels
+  in the same states, and their correlation;
 - the squared action error against the teacher (summed over the action's entries) by
   track segment, and with the swarm together (every agent flying to the same
   waypoint) or split across two, for the agents ahead and those behind;
@@ -34,6 +36,8 @@ class Flight:
     n_waypoints: np.ndarray  # (W,) waypoints on each world's track
     segment: np.ndarray  # (T, W, A) index of the waypoint each agent flies to
     error: np.ndarray  # (T, W, A) squared action error against the teacher
+    own: np.ndarray  # (N, action size) the policy's actions of running worlds
+    labels: np.ndarray  # (N, action size) the teacher's for the same states
     alive: np.ndarray  # (T, W) the world's episode still running
     reason: np.ndarray  # (W,) end reason
     end_step: np.ndarray  # (W,)
@@ -62,7 +66,7 @@ def fly(run: Path, case: str, episodes: int, teacher: str) -> Flight:
     obs = env.reset()
     n_wp = env.n_waypoints.copy()  # the tracks drawn by this reset
     running = np.ones(W, dtype=bool)
-    segment, error, alive = [], [], []
+    segment, error, alive, owns, labels = [], [], [], [], []
     reason = np.zeros(W, dtype=np.int64)
     end_step = np.zeros(W, dtype=np.int64)
     end_segments = np.zeros((W, A), dtype=np.int64)
@@ -72,6 +76,9 @@ def fly(run: Path, case: str, episodes: int, teacher: str) -> Flight:
         segment.append(env.wp_index.copy())
         error.append(((own - label) ** 2).sum(-1).reshape(W, A))
         alive.append(running.copy())
+        live = np.repeat(running, A)
+        owns.append(own[live])
+        labels.append(label[live])
         obs, _, _ = env.step_arrays(own)
         done = env.done_worlds
         first = done[running[done]]
@@ -84,7 +91,10 @@ def fly(run: Path, case: str, episodes: int, teacher: str) -> Flight:
         if not running.any():
             break
     segments, errors, alives = np.stack(segment), np.stack(error), np.stack(alive)
-    return Flight(env.params.dt, n_wp, segments, errors, alives, reason, end_step, end_segments)
+    return Flight(
+        env.params.dt, n_wp, segments, errors, np.concatenate(owns), np.concatenate(labels),
+        alives, reason, end_step, end_segments,
+    )  # fmt: skip
 
 
 def main() -> None:
@@ -105,6 +115,14 @@ def main() -> None:
         wins, total = tally[(k, True)], tally[(k, True)] + tally[(k, False)]
         print(f"  tracks of {k} waypoint(s): {wins} of {total}")
 
+    print(f"each action entry, the policy's against {args.teacher}'s in the same states:")
+    for d in range(f.own.shape[1]):
+        own, label = f.own[:, d], f.labels[:, d]
+        corr = np.corrcoef(own, label)[0, 1] if own.std() > 0 and label.std() > 0 else np.nan
+        print(
+            f"  entry {d}: variance {own.var():.5f} against {label.var():.5f}, "
+            f"correlation {corr:.2f}"
+        )
     live = np.broadcast_to(f.alive[..., None], segment.shape)
     print(f"squared action error against {args.teacher} (agent-steps):")
     for s in range(int(segment[live].max()) + 1):
