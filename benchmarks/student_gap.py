@@ -125,12 +125,14 @@ def main() -> None:
         )
     live = np.broadcast_to(f.alive[..., None], segment.shape)
     print(f"squared action error against {args.teacher} (agent-steps):")
-    for s in range(int(segment[live].max()) + 1):
-        m = live & (segment == s)
-        print(f"  segment {s + 1}: {error[m].mean():.4f} ({m.sum()})")
     lead = segment.max(-1, keepdims=True)
     split = np.broadcast_to(lead != segment.min(-1, keepdims=True), segment.shape)
     ahead = segment == lead
+    for s in range(int(segment[live].max()) + 1):
+        m = live & (segment == s)
+        together = m & ~split
+        alone = f"{error[together].mean():.4f} ({together.sum()})" if together.any() else "none"
+        print(f"  segment {s + 1}: {error[m].mean():.4f} ({m.sum()}); swarm together {alone}")
     for name, m in (
         ("together", live & ~split),
         ("split, agents ahead", live & split & ahead),
