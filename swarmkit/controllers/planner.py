@@ -163,6 +163,7 @@ class PlannerController(Controller):
         self._acc = np.zeros((W, A, 3))
         self._per_world = bool(batch.per_world)
         self._episodes = EpisodeWatch(env)
+        self._built = False  # the clearance grid of every layout, at the first call
         k = np.arange(1, p.speeds + 1) / p.speeds
         angles = 2.0 * np.pi * np.arange(p.headings) / p.headings
         fan = (
@@ -205,12 +206,10 @@ class PlannerController(Controller):
     def act(self, obs: np.ndarray) -> np.ndarray:
         env, p = self.env, self.params
         batch = env.worlds
-        first = self._episodes.seen is None
-        new = self._episodes.new()
-        if first:
-            self._build_clearance(np.unique(batch.layout))
-        elif self._per_world and new.any():
+        new = self._episodes.new()  # every world at the first call
+        if new.any() and (self._per_world or not self._built):
             self._build_clearance(np.unique(batch.layout[new]))
+            self._built = True
         state = env.state
         _plan_kernel(
             state, env.wp_index, batch.n_waypoints, batch.wp_position, batch.wp_normal,
