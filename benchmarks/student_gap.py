@@ -47,7 +47,7 @@ class Flight:
 def fly(run: Path, case: str, episodes: int, teacher: str) -> Flight:
     """The policy's flight of ``case``, step by step, with the teacher's labels."""
     import swarmkit.controllers  # noqa: F401  (registers the controller plugins)
-    from swarmkit.apps.evaluate import episodes_config
+    from swarmkit.apps.evaluate import episodes_config, rollout
     from swarmkit.apps.export import Trained
     from swarmkit.apps.runs import TEST_OVERRIDES, actor, expand_run
     from swarmkit.apps.suite import episodes_of_case, load_suite
@@ -63,37 +63,22 @@ def fly(run: Path, case: str, episodes: int, teacher: str) -> Flight:
     act, _, _ = actor(plain, env, "eval")
     labeller = CONTROLLERS.build(teacher, {}, "teacher", env=env)
     W, A = env.n_worlds, env.n_agents
-    obs = env.reset()
-    n_wp = env.n_waypoints.copy()  # the tracks drawn by this reset
-    running = np.ones(W, dtype=bool)
-    segment, error, alive, owns, labels = [], [], [], [], []
-    reason = np.zeros(W, dtype=np.int64)
-    end_step = np.zeros(W, dtype=np.int64)
-    end_segments = np.zeros((W, A), dtype=np.int64)
-    for t in range(env.params.max_steps):
+    segment, owns, labels = [], [], []
+
+    def act_and_label(obs: np.ndarray) -> np.ndarray:
         own = act(obs)
-        label = np.clip(labeller.act(obs), -1.0, 1.0)
         segment.append(env.wp_index.copy())
-        error.append(((own - label) ** 2).sum(-1).reshape(W, A))
-        alive.append(running.copy())
-        live = np.repeat(running, A)
-        owns.append(own[live])
-        labels.append(label[live])
-        obs, _, _ = env.step_arrays(own)
-        done = env.done_worlds
-        first = done[running[done]]
-        if len(first):
-            keep = running[done]
-            reason[first] = env.done_reasons[keep]
-            end_step[first] = t + 1
-            end_segments[first] = env.done_waypoints[keep]
-            running[first] = False
-        if not running.any():
-            break
-    segments, errors, alives = np.stack(segment), np.stack(error), np.stack(alive)
+        owns.append(own.reshape(W, A, -1))
+        labels.append(np.clip(labeller.act(obs), -1.0, 1.0).reshape(W, A, -1))
+        return own
+
+    ep = rollout(env, act_and_label)
+    own, label = np.stack(owns), np.stack(labels)  # (T, W, A, action size)
+    alive = np.arange(len(own))[:, None] < ep.length[None, :]
+    live = np.broadcast_to(alive[..., None], alive.shape + (A,))
     return Flight(
-        env.params.dt, n_wp, segments, errors, np.concatenate(owns), np.concatenate(labels),
-        alives, reason, end_step, end_segments,
+        ep.dt, ep.scene["n_waypoints"], np.stack(segment), ((own - label) ** 2).sum(-1),
+        own[live], label[live], alive, ep.reason, ep.length, ep.waypoints_passed,
     )  # fmt: skip
 
 
