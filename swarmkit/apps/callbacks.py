@@ -41,6 +41,7 @@ class SwarmMetrics(BaseCallback):
         self.term_sums = {name: 0.0 for name in self.env.rewards.names}
         self.samples = 0
         self.ends = np.zeros(len(END_REASONS), dtype=np.int64)
+        self.counts_before = self.env.reset_strategy.counts()
 
     def _on_step(self) -> bool:
         for name, value in self.env.reward_term_values().items():
@@ -60,6 +61,9 @@ class SwarmMetrics(BaseCallback):
                 if code != RUNNING:
                     self.logger.record(f"episodes/{name}", self.ends[code] / episodes)
             self.logger.record("episodes/count", episodes)
+            for name, count in self.env.reset_strategy.counts().items():
+                started = count - self.counts_before.get(name, 0)
+                self.logger.record(f"episodes/{name}", started / episodes)
         self._clear()
 
 

@@ -1,10 +1,12 @@
-"""Reset strategies: checkpoint buffers (thesis section 4.2.5) and random starts."""
+"""Reset strategies: checkpoint buffers (thesis section 4.2.5), random starts and rewinds."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import swarmkit
+from swarmkit.core.errors import ConfigError
 from swarmkit.core.episode import OBSTACLE, RUNNING
 
 BASE = ["world=empty", "world.track=3", "sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
@@ -150,3 +152,95 @@ def test_default_pool_holds_256_checkpoints_per_waypoint_for_all_worlds():
     assert cp.params.shared and cp.params.capacity == 256
     # track 3: two waypoints; 2 agents of 23 state entries.
     assert cp.state.shape == (1, 2, 256, 2, 23)
+
+
+# -- rewind resets ---------------------------------------------------------------------
+
+
+def rewind_env(extra=(), base=BASE, n_worlds=3):
+    """Rewind resets that always rewind, states kept every 0.5 s (25 steps), 1 s back."""
+    return swarmkit.make_env(
+        [*base, f"env.n_worlds={n_worlds}", "env.n_agents=2", "reset=rewind"]
+        + ["reset.p_rewind=1.0", "reset.back=1.0", "reset.every=0.5", *extra]
+    )
+
+
+def hover_until(env, steps, kept):
+    """Hover until world 0's episode is ``steps`` long, keeping its state at every step.
+
+    Hovering holds the state still, so each step also moves world 0's swarm 1 mm along
+    x: every step's state differs from the others.
+    """
+    hover = np.tile(env.dynamics.hover_action(), (env.num_envs, 1))
+    while env.steps[0] < steps:
+        env.state[0, :, 0] += 0.001
+        env.step_arrays(hover)
+        kept[int(env.steps[0])] = (env.state[0].copy(), env.wp_index[0].copy())
+
+
+def crash_world_0(env):
+    """Put world 0's second agent on its first: the next step ends it in an agent contact."""
+    env.state[0, 1, 0:3] = env.state[0, 0, 0:3]
+    env.step_arrays(np.tile(env.dynamics.hover_action(), (env.num_envs, 1)))
+    assert env.done_worlds.tolist() == [0] and env.done_reasons.tolist() == [3]  # agent
+
+
+def test_a_crash_restarts_from_the_state_kept_a_second_before_it():
+    env = rewind_env()
+    kept = {}
+    hover_until(env, 120, kept)
+    # States were kept after steps 25, 50, 75 and 100 of the episode; the ring holds the
+    # last three. The crash comes at step 121, and 1 s (50 steps) before it the latest
+    # kept is step 50.
+    crash_world_0(env)
+    state, wp = kept[50]
+    assert np.array_equal(env.state[0], state) and np.array_equal(env.wp_index[0], wp)
+    assert env.steps[0] == 0 and env.reset_strategy.n_rewound == 1
+    assert env.steps[1] == 121  # the other worlds fly on
+
+
+def test_a_crash_too_early_or_past_max_rewinds_starts_at_the_track_start():
+    env = rewind_env(["reset.max_rewinds=1"])
+    start = env.state[0].copy()  # no start jitter in this env: every start is the same
+    kept = {}
+    hover_until(env, 30, kept)
+    crash_world_0(env)  # at step 31 only step 25 is kept, 6 steps before
+    assert np.array_equal(env.state[0], start) and env.reset_strategy.n_rewound == 0
+    hover_until(env, 120, kept)
+    crash_world_0(env)
+    assert np.array_equal(env.state[0], kept[50][0])  # the first rewind of this crash
+    hover_until(env, 120, kept)
+    crash_world_0(env)  # max_rewinds=1 spent: a fresh start
+    assert np.array_equal(env.state[0], start) and env.reset_strategy.n_rewound == 1
+
+
+def test_p_rewind_zero_always_starts_at_the_track_start():
+    env = rewind_env(["reset.p_rewind=0.0"])
+    start = env.state[0].copy()
+    kept = {}
+    hover_until(env, 120, kept)
+    crash_world_0(env)
+    assert np.array_equal(env.state[0], start) and env.reset_strategy.n_rewound == 0
+
+
+def test_a_rewound_world_flies_the_layout_and_track_it_crashed_in():
+    per_world = ["sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
+    per_world += ["world.layouts=per_world", "world.track=random"]
+    env = rewind_env(base=per_world, n_worlds=4)
+    b = env.worlds
+    seed, waypoints = int(b.layout_seed[0]), b.wp_position[0].copy()
+    columns = b.world_columns(0).copy()
+    kept = {}
+    hover_until(env, 120, kept)
+    crash_world_0(env)
+    assert int(b.layout_seed[0]) == seed
+    assert np.array_equal(b.wp_position[0], waypoints)
+    assert np.array_equal(b.world_columns(0), columns)
+    assert np.array_equal(env.state[0], kept[50][0])
+
+
+def test_rewind_refuses_an_end_it_cannot_rewind():
+    with pytest.raises(ConfigError, match=r"reset.ends.*'timeout'"):
+        rewind_env(["reset.ends=[timeout]"])
+    with pytest.raises(ConfigError, match=r"reset.ends.*at least one"):
+        rewind_env(["reset.ends=[]"])
