@@ -1,13 +1,14 @@
 """Rewind resets: a world whose swarm crashed flies the seconds before the crash again.
 
-Every ``every`` seconds of an episode the swarm state of each world (every agent's dynamics state and
-waypoint progress) is kept in a short ring. When a world's episode ends in one of the
-``ends`` (by default a contact with an obstacle or another agent), its next episode
-restarts, with probability ``p_rewind``, from the latest state kept at least ``back``
-seconds before the crash, in the same layout and on the same track: the states that
-lead into a crash, a few percent of what a policy flies, recur until the swarm gets
-through them or ``max_rewinds`` restarts in a row have been spent on that crash.
-Otherwise, and when no state that old exists, the episode starts at the track's start.
+Every ``every`` seconds of an episode the swarm state of each world (every agent's
+dynamics state and waypoint progress) is kept in a short ring. When a world's episode
+ends in one of the ``ends`` (by default a contact with an obstacle or another agent),
+its next episode restarts, with probability ``p_rewind``, from the latest state kept at
+least ``back`` seconds before the crash, in the same layout and on the same track: the
+states that lead into a crash, a few percent of what a policy flies, recur until the
+swarm gets through them or ``max_rewinds`` restarts in a row have been spent on that
+crash. Otherwise, and when no state that old exists, the episode starts at the track's
+start.
 
 Useful where the rare hard states are what a policy fails on: imitating a teacher
 (DAgger labels every restarted state) or PPO on a map where one section ends most
@@ -28,6 +29,7 @@ from swarmkit.core.episode import END_REASONS, RUNNING
 from swarmkit.core.errors import require
 from swarmkit.core.registry import RESETS
 from swarmkit.core.reset import ResetStrategy
+
 
 @RESETS.register("rewind")
 class Rewind(ResetStrategy):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import swarmkit
-from swarmkit.core.errors import ConfigError
 from swarmkit.core.episode import OBSTACLE, RUNNING
+from swarmkit.core.errors import ConfigError
 
 BASE = ["world=empty", "world.track=3", "sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
 
