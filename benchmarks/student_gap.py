@@ -49,12 +49,12 @@ def fly(run: Path, case: str, episodes: int, teacher: str) -> Flight:
     import swarmkit.controllers  # noqa: F401  (registers the controller plugins)
     from swarmkit.apps.evaluate import episodes_config, rollout
     from swarmkit.apps.export import Trained
-    from swarmkit.apps.runs import TEST_OVERRIDES, actor, expand_run
+    from swarmkit.apps.runs import TEST_OVERRIDES, TRAINING_ONLY, actor, expand_run
     from swarmkit.apps.suite import episodes_of_case, load_suite
     from swarmkit.core.env import SwarmVecEnv
     from swarmkit.core.registry import CONTROLLERS
 
-    run_dir, rest = expand_run([f"run={run}"], "run", TEST_OVERRIDES)
+    run_dir, rest = expand_run([f"run={run}"], "run", TEST_OVERRIDES, TRAINING_ONLY)
     _, common, cases = load_suite("heldout")
     if case not in cases:
         raise SystemExit(f"--case {case}: not a case of suite=heldout ({', '.join(cases)})")

@@ -337,7 +337,7 @@ def eval_command(args: list[str]) -> int:
     from swarmkit.apps.cli import run_hydra_app
     from swarmkit.apps.export import expand_policy
     from swarmkit.apps.overrides import Rule, refuse_unhonoured
-    from swarmkit.apps.runs import TEST_OVERRIDES, expand_run
+    from swarmkit.apps.runs import TEST_OVERRIDES, TRAINING_ONLY, expand_run
 
     of_run = [Rule("hydra.run.dir", "the evaluation of a run goes into <run dir>/eval/<time>")]
     extra = of_run if any(a.startswith("run=") for a in args) else []
@@ -347,7 +347,7 @@ def eval_command(args: list[str]) -> int:
 
         extra = [*extra, *SUITE_RULES]
     refuse_unhonoured("eval", args, extra)
-    run_dir, args = expand_run(args, "run", TEST_OVERRIDES)
+    run_dir, args = expand_run(args, "run", TEST_OVERRIDES, TRAINING_ONLY)
     if suite:
         from swarmkit.apps.suite import run_suite
 

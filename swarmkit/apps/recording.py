@@ -791,10 +791,10 @@ def record_command(args: list[str]) -> int:
     from swarmkit.apps.cli import run_hydra_app
     from swarmkit.apps.export import expand_policy
     from swarmkit.apps.overrides import refuse_unhonoured
-    from swarmkit.apps.runs import TEST_OVERRIDES, expand_run
+    from swarmkit.apps.runs import TEST_OVERRIDES, TRAINING_ONLY, expand_run
 
     refuse_unhonoured("record", args)
-    _, args = expand_run(args, "run", TEST_OVERRIDES)
+    _, args = expand_run(args, "run", TEST_OVERRIDES, TRAINING_ONLY)
     args = expand_policy(args)
     # The config's `episodes` (100) is sized for `swarmkit eval`; a recording is one
     # flight unless asked for more.

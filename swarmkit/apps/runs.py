@@ -62,13 +62,17 @@ def _first_line(exc: BaseException) -> str:
 # What a test flight changes in a run's config before the user's overrides: the agents
 # fly at their body's radius, without the margin they may have trained with.
 TEST_OVERRIDES = ("env.collision_margin=0",)
+# A run's overrides that a test flight does not replay: where its training episodes
+# started (`reset=rewind reset.p_rewind=1.0`). Every evaluation and recording starts
+# at the track's start, and a strategy's parameters would not fit the start's.
+TRAINING_ONLY = ("reset=", "reset.", "+reset", "++reset", "~reset")
 
 
 def expand_run(
-    args: list[str], key: str, then: Sequence[str] = ()
+    args: list[str], key: str, then: Sequence[str] = (), drop: tuple[str, ...] = ()
 ) -> tuple[Path | None, list[str]]:
-    """Split ``key=<run dir>`` off ``args`` and put the run's own overrides first, then
-    ``then``, then the user's.
+    """Split ``key=<run dir>`` off ``args`` and put the run's own overrides first (less
+    those starting with one of ``drop``), then ``then``, then the user's.
 
     Later overrides win in Hydra, so what the user types now changes what the run had.
     """
@@ -77,7 +81,8 @@ def expand_run(
         return None, [*then, *args]
     run_dir = Path(given[-1].split("=", 1)[1]).expanduser().resolve()
     rest = [a for a in args if not a.startswith(f"{key}=")]
-    return run_dir, [*run_overrides(run_dir, key), *then, *rest, f"{key}={run_dir}"]
+    replayed = [o for o in run_overrides(run_dir, key) if not o.startswith(drop)]
+    return run_dir, [*replayed, *then, *rest, f"{key}={run_dir}"]
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[Path, Path | None] | None:

@@ -145,3 +145,25 @@ def test_world_settings_typed_with_a_suite_are_refused(tmp_path):
         "error: world.seed=3: swarmkit eval cannot honour it: a suite's cases set the world "
         "and the starts they fly; write a case for it"
     ]
+
+
+def test_a_run_trained_with_rewind_resets_flies_the_suite_from_the_starts(tmp_path):
+    from swarmkit.apps.export import Trained
+    from swarmkit.apps.runs import TEST_OVERRIDES, TRAINING_ONLY, expand_run
+    from swarmkit.apps.suite import episodes_of_case
+    from swarmkit.core.config import compose
+    from swarmkit.core.env import to_plain
+
+    # Its training episodes restarted before crashes; the suite's cases start at the
+    # track's start, where `reset.p_rewind` has no meaning and is not replayed.
+    run = ["+experiment=generalize", "seed=1", "reset=rewind", "reset.p_rewind=1.0"]
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(run))
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(to_plain(compose(run))))
+    run_dir, rest = expand_run([f"run={tmp_path}"], "run", TEST_OVERRIDES, TRAINING_ONLY)
+    assert rest == ["+experiment=generalize", "seed=1", *TEST_OVERRIDES, f"run={tmp_path}"]
+    _, common, cases = load_suite("heldout")
+    for case in ("columns", "thesis_track_3", "mesh_forest"):
+        flown, _ = episodes_of_case(rest, common, cases[case], Trained.of_run(run_dir))
+        assert flown["reset"] == {"name": "start"}
+        assert flown["sensor"]["n_sectors"] == 12  # the rest of the run's config flies
