@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import swarmkit
-from swarmkit.core.episode import OBSTACLE, RUNNING
+from swarmkit.core.episode import AGENT, OBSTACLE, RUNNING
 from swarmkit.core.errors import ConfigError
 
 BASE = ["world=empty", "world.track=3", "sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
@@ -182,7 +182,7 @@ def crash_world_0(env):
     """Put world 0's second agent on its first: the next step ends it in an agent contact."""
     env.state[0, 1, 0:3] = env.state[0, 0, 0:3]
     env.step_arrays(np.tile(env.dynamics.hover_action(), (env.num_envs, 1)))
-    assert env.done_worlds.tolist() == [0] and env.done_reasons.tolist() == [3]  # agent
+    assert env.done_worlds.tolist() == [0] and env.done_reasons.tolist() == [AGENT]
 
 
 def test_a_crash_restarts_from_the_state_kept_a_second_before_it():
