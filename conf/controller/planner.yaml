@@ -27,3 +27,4 @@ rim_margin: 0.2            # m, a rollout crossing a disk's plane nearer its rim
 disk_inset: 0.5            # m, the diameter (and the crossing the field allows) stays this far inside the rim
 hold_distance: 3.0         # m past the last waypoint where agents that are through wait
 hold_radius: 1.5           # m, radius of the waiting region
+field_obstacles: true      # false: the cost-to-go ignores the obstacles, only the rollouts (about horizon x cruise_speed ahead) meet them

@@ -17,7 +17,14 @@ the policy learns to act as a controller plugin does, from the same observations
   only every ``label_every``-th step;
 - after each rollout the policy's mean action is regressed onto the labels (mean squared
   error) over a buffer of the most recent samples, observations normalized by the
-  training's running statistics.
+  training's running statistics;
+- with ``priority`` > 0 the minibatches favour the samples the policy gets most wrong
+  (prioritized replay, Schaul et al. 2016, here for a regression): each is drawn with
+  probability proportional to (its squared error + ``priority_floor``) ** ``priority``,
+  the error measured when the sample is taken (the policy's own action against the
+  label) and again each time it is drawn. The rare states where the teacher swerves
+  hardest weigh as much as the common ones it cruises through; no importance weights
+  undo that, it is the point.
 
 The phase drives the training's callbacks as PPO does (evaluations, checkpoints, the
 wall-clock limit, the progress bar), so its evaluations compete for ``best/`` with
@@ -70,25 +77,56 @@ def actor_parameters(policy: Any) -> list:
 
 
 class Samples:
-    """A ring buffer of raw observations and the teacher's actions for them."""
+    """A ring buffer of raw observations and the teacher's actions for them, each with a
+    sampling weight when ``priority`` > 0 (else drawn uniformly)."""
 
-    def __init__(self, capacity: int, obs_dim: int, action_dim: int) -> None:
+    def __init__(
+        self, capacity: int, obs_dim: int, action_dim: int, priority: float = 0.0,
+        floor: float = 1e-3,
+    ) -> None:  # fmt: skip
         self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.actions = np.zeros((capacity, action_dim), dtype=np.float32)
+        self.priority, self.floor = float(priority), float(floor)
+        # (squared error + floor) ** priority of each sample
+        self.weight = np.zeros(capacity, dtype=np.float64) if priority > 0 else None
         self.capacity = capacity
         self.size = 0
         self.next = 0
 
-    def add(self, obs: np.ndarray, actions: np.ndarray) -> None:
+    def add(self, obs: np.ndarray, actions: np.ndarray, errors: np.ndarray | None = None) -> None:
+        """Append samples; ``errors`` (squared error per sample) sets their weights, the
+        buffer's largest weight so far when not given (they are drawn soon, as new)."""
         n = len(obs)
         idx = (self.next + np.arange(n)) % self.capacity
         self.obs[idx] = obs
         self.actions[idx] = actions
+        if self.weight is not None:
+            if errors is None:
+                top = self.weight[: self.size].max() if self.size else 1.0
+                self.weight[idx] = top
+            else:
+                self.weight[idx] = self.weights_of(errors)
         self.next = int((self.next + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
+    def weights_of(self, errors: np.ndarray) -> np.ndarray:
+        return (np.asarray(errors, dtype=np.float64) + self.floor) ** self.priority
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """Indices of ``n`` samples, uniform or by weight (with replacement)."""
+        if self.weight is None:
+            return rng.integers(0, self.size, size=n)
+        cdf = np.cumsum(self.weight[: self.size])
+        idx = np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right")
+        return np.minimum(idx, self.size - 1)
+
+    def reweigh(self, idx: np.ndarray, errors: np.ndarray) -> None:
+        """New weights for samples ``idx`` from their latest squared errors."""
+        if self.weight is not None:
+            self.weight[idx] = self.weights_of(errors)
+
     def sample(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-        idx = rng.integers(0, self.size, size=min(n, self.size))
+        idx = self.draw(rng, min(n, self.size))
         return self.obs[idx], self.actions[idx]
 
 
@@ -106,7 +144,10 @@ class Regression:
         self.batch_size = params.batch_size
         self.optimizer = torch.optim.Adam(actor_parameters(policy), lr=params.learning_rate)
         obs_dim = policy.observation_space.shape[0]
-        self.samples = Samples(params.buffer, obs_dim, policy.action_space.shape[0])
+        self.samples = Samples(
+            params.buffer, obs_dim, policy.action_space.shape[0], params.priority,
+            params.priority_floor,
+        )  # fmt: skip
 
     def fit(self, updates: int, learning_rate: float | None = None) -> float:
         """``updates`` gradient steps on minibatches from the buffer, at ``learning_rate``
@@ -118,19 +159,24 @@ class Regression:
                 group["lr"] = learning_rate
         losses = []
         self.policy.set_training_mode(True)
-        for _ in range(updates):
-            batch_obs, batch_actions = self.samples.sample(self.rng, self.batch_size)
+        # The weights' cumulative sum is taken once for all of this fit's draws; the
+        # errors of the drawn samples update the weights for the next fit.
+        draws = self.samples.draw(self.rng, updates * min(self.batch_size, self.samples.size))
+        for idx in np.split(draws, updates):
+            batch_obs, batch_actions = self.samples.obs[idx], self.samples.actions[idx]
             if self.norm is not None:
                 batch_obs = self.norm.normalize_obs(batch_obs)
             device = self.policy.device
             obs_t = torch.as_tensor(batch_obs, dtype=torch.float32, device=device)
             target = torch.as_tensor(batch_actions, dtype=torch.float32, device=device)
             mean = self.policy.get_distribution(obs_t).distribution.mean
-            loss = torch.nn.functional.mse_loss(mean, target)
+            per_sample = ((mean - target) ** 2).mean(dim=1)
+            loss = per_sample.mean()
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
             losses.append(loss.item())
+            self.samples.reweigh(idx, per_sample.detach().cpu().numpy())
         self.policy.set_training_mode(False)
         return float(np.mean(losses))
 
@@ -178,6 +224,7 @@ def imitate(
     dones = np.zeros(env.num_envs, dtype=bool)
     regression = Regression(policy, params, venv if normalizes else None, rng)
     step = 0
+    disagreement: list[float] = []
     while model.num_timesteps < params.steps:
         share = params.teacher_share(model.num_timesteps)
         by_teacher = np.repeat(rng.random(W) < share, A)
@@ -187,7 +234,9 @@ def imitate(
             own = model.predict(obs, deterministic=True)[0]
             if flies or step % params.label_every == 0:
                 labels = np.clip(teacher.act(raw), -1.0, 1.0)
-                regression.samples.add(raw, labels)
+                errors = np.mean((own - labels) ** 2, axis=1)
+                regression.samples.add(raw, labels, errors)
+                disagreement.append(float(errors.mean()))
             else:
                 labels = own
             actions = flown_actions(labels, own, by_teacher, params.action_noise, rng)
@@ -205,6 +254,10 @@ def imitate(
         model.logger.record("imitation/learning_rate", rate)
         model.logger.record("imitation/teacher_share", share)
         model.logger.record("imitation/samples", regression.samples.size)
+        # The policy's own actions against the labels, at the states of this rollout,
+        # before the fit: how far it is from its teacher where it flies.
+        model.logger.record("imitation/disagreement", float(np.mean(disagreement)))
+        disagreement.clear()
         model.logger.dump(step=model.num_timesteps)
     # PPO's first rollout goes on from here.
     model._last_obs = obs

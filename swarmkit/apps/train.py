@@ -112,6 +112,10 @@ class ImitationParams:
     # Regression steps on the teacher's labels after each PPO rollout once the critic's
     # warm-up is over (0: none): the labels keep PPO's policy near the teacher's.
     anchor_updates: int = 0
+    # Prioritized minibatches: each sample drawn with probability proportional to (its
+    # squared error + priority_floor) ** priority; 0: uniformly.
+    priority: float = 0.0
+    priority_floor: float = 1e-3
 
     def __post_init__(self) -> None:
         require(self.steps >= 0, "steps", self.steps, "must be >= 0 (0: no phase)")
@@ -136,6 +140,8 @@ class ImitationParams:
         require(self.action_noise >= 0, "action_noise", self.action_noise, "a std >= 0")
         require(self.label_every >= 1, "label_every", self.label_every, "must be at least 1")
         require(self.anchor_updates >= 0, "anchor_updates", self.anchor_updates, "must be >= 0")
+        require(self.priority >= 0, "priority", self.priority, "an exponent >= 0 (0: uniform)")
+        require(self.priority_floor > 0, "priority_floor", self.priority_floor, "must be positive")
 
     def regression_rate(self, done: int) -> float:
         """The regression's step size ``done`` agent-steps into the phase."""

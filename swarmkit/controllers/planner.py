@@ -104,6 +104,11 @@ class PlannerController(Controller):
         rim_margin: float = 0.2  # m, rollouts crossing a disk's plane nearer its rim miss it
         hold_distance: float = 3.0  # m, past the last waypoint, where finished agents wait
         hold_radius: float = 1.5  # m, radius of that waiting region
+        # false: the cost-to-go fields ignore the obstacles (the shortest path to the
+        # goal, around its waypoint's plane), and only the rollouts meet them, within
+        # about horizon x cruise_speed: a teacher that decides from what lies near, as
+        # an agent's LiDAR sees it, rather than from the whole map
+        field_obstacles: bool = True
 
         def __post_init__(self) -> None:
             for name in (
@@ -154,6 +159,16 @@ class PlannerController(Controller):
         fx, fy = (int(math.ceil(float(s) / p.grid_spacing)) + 1 for s in span.max(axis=0))
         L = batch.bounds_lo.shape[0]
         self.clearance = np.zeros((L, cx, cy), dtype=np.float32)
+        # What the cost-to-go fields route around: the clearance itself, or the bounds'
+        # walls alone.
+        self.field_clearance = self.clearance
+        if not p.field_obstacles:
+            self.field_clearance = np.zeros_like(self.clearance)
+            for g in range(L):
+                _fill_walls(
+                    self.field_clearance, g, batch.bounds_lo[g], batch.bounds_hi[g],
+                    p.clearance_spacing, CLEARANCE_CAP,
+                )  # fmt: skip
         # Distinct goals in one world at once: at most one per agent, and one per
         # waypoint plus the hold region.
         slots = min(A, batch.wp_position.shape[1] + 1)
@@ -214,8 +229,9 @@ class PlannerController(Controller):
         _plan_kernel(
             state, env.wp_index, batch.n_waypoints, batch.wp_position, batch.wp_normal,
             batch.wp_radius, batch.layout, batch.bounds_lo, batch.bounds_hi, new, self.clearance,
-            p.clearance_spacing, self.fields, p.grid_spacing, self.slot_key, self.candidates,
-            self.radius, p.horizon, p.samples, p.response_time, p.max_acceleration,
+            self.field_clearance, p.clearance_spacing, self.fields, p.grid_spacing,
+            self.slot_key, self.candidates, self.radius, p.horizon, p.samples,
+            p.response_time, p.max_acceleration,
             p.climb_gain, p.max_climb, p.preferred_clearance, p.narrow_cost,
             p.obstacle_margin, p.agent_margin, p.obstacle_weight, p.agent_weight,
             p.effort_weight, p.temperature, p.sequential, p.goal_lead, p.goal_radius,
@@ -420,8 +436,9 @@ def cost_to_go(
 @nb.njit(cache=True, parallel=True)
 def _plan_kernel(
     state, wp_index, n_waypoints, wp_position, wp_normal, wp_radius, layout, bounds_lo,
-    bounds_hi, new, clearance, ch, fields, h, slot_key, candidates, radius, horizon, samples, tau,
-    a_max, climb_gain, max_climb, pref, narrow, obs_margin, agent_margin, w_obs, w_agent,
+    bounds_hi, new, clearance, field_clearance, ch, fields, h, slot_key, candidates, radius,
+    horizon, samples, tau, a_max, climb_gain, max_climb, pref, narrow, obs_margin,
+    agent_margin, w_obs, w_agent,
     w_effort, temperature, sequential, lead, goal_r, inset, rim_margin, hold, hold_r, chosen, acc,
 ):  # fmt: skip
     n_worlds, n_agents = wp_index.shape
@@ -478,7 +495,7 @@ def _plan_kernel(
                     gy = min(max(c[1] + hold * nrm[1], lo[1] + hold_r), hi[1] - hold_r)
                     gr, half, wall = hold_r, 0.0, 0.0
                 cost_to_go(
-                    clearance[g], ch, lo[0], lo[1], hi[0], hi[1], h, gx, gy, tx, ty, half,
+                    field_clearance[g], ch, lo[0], lo[1], hi[0], hi[1], h, gx, gy, tx, ty, half,
                     gr, c[0], c[1], wall, radius, pref, narrow, fields[w, slot],
                 )  # fmt: skip
                 slot_key[w, slot] = key

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from swarmkit.apps.train import ImitationParams
+from swarmkit.core.env import make_env
 from tests.apps.test_train import TINY, _run_dir
 from tests.cli import swarmkit
 
@@ -55,6 +56,61 @@ def test_flown_actions_mix_teacher_and_policy_and_add_the_noise_to_both():
     wide = flown_actions(labels, own, by_teacher, 2.0, rng)
     assert wide.min() == -1.0 and wide.max() == 1.0  # clipped to the action bounds
     assert np.all(labels == 0.5)  # the labels themselves stay clean
+
+
+def test_prioritized_samples_are_drawn_in_proportion_to_their_weights():
+    from swarmkit.apps.imitation import Samples
+
+    rng = np.random.default_rng(0)
+    buf = Samples(capacity=4, obs_dim=1, action_dim=1, priority=1.0, floor=1e-3)
+    obs = np.arange(4, dtype=np.float32)[:, None]
+    # Squared errors 0.009, 0.019, 0.039, 0.079: weights (error + 0.001) ** 1 of 0.01,
+    # 0.02, 0.04, 0.08, so probabilities 1, 2, 4, 8 in 15.
+    buf.add(obs, obs, np.array([0.009, 0.019, 0.039, 0.079]))
+    freq = np.bincount(buf.draw(rng, 300_000), minlength=4) / 300_000
+    assert freq == pytest.approx(np.array([1, 2, 4, 8]) / 15, abs=0.004)
+    # Redrawn samples take the errors they have now: sample 3 learnt (0), sample 0 not
+    # (0.079): weights 0.08, 0.02, 0.04, 0.001, probabilities 80, 20, 40, 1 in 141.
+    buf.reweigh(np.array([0, 3]), np.array([0.079, 0.0]))
+    freq = np.bincount(buf.draw(rng, 300_000), minlength=4) / 300_000
+    assert freq == pytest.approx(np.array([80, 20, 40, 1]) / 141, abs=0.004)
+    # A sample added without an error takes the largest weight there is (0.08), here in
+    # the ring's oldest place (sample 0's).
+    buf.add(obs[:1], obs[:1])
+    assert buf.weight.tolist() == pytest.approx([0.08, 0.02, 0.04, 0.001])
+    # Exponent 0.5: square roots of the weights, 0.1, 0.1414, 0.2 for errors 0.009,
+    # 0.019, 0.039; exponent 0 keeps no weights and draws uniformly.
+    half = Samples(capacity=3, obs_dim=1, action_dim=1, priority=0.5, floor=1e-3)
+    half.add(obs[:3], obs[:3], np.array([0.009, 0.019, 0.039]))
+    assert half.weight.tolist() == pytest.approx([0.1, 0.02**0.5, 0.2])
+    uniform = Samples(capacity=3, obs_dim=1, action_dim=1)
+    uniform.add(obs[:3], obs[:3], np.array([0.0, 0.0, 1.0]))
+    assert uniform.weight is None
+    freq = np.bincount(uniform.draw(rng, 300_000), minlength=3) / 300_000
+    assert freq == pytest.approx(np.full(3, 1 / 3), abs=0.004)
+
+
+def test_a_prioritized_fit_reweighs_the_samples_it_drew_by_their_new_errors():
+    from stable_baselines3 import PPO
+
+    from swarmkit.apps.imitation import Regression
+
+    env = make_env(["env.n_worlds=2"])
+    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
+    params = ImitationParams(
+        teacher="waypoint", batch_size=64, buffer=256, priority=1.0, learning_rate=1e-2
+    )
+    fit = Regression(model.policy, params, None, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(256, env.observation_space.shape[0])).astype(np.float32)
+    labels = np.full((256, env.action_space.shape[0]), 0.5, dtype=np.float32)
+    fit.samples.add(obs, labels, np.ones(256))  # every sample at weight 1.001
+    fit.fit(updates=4)
+    # 4 x 64 draws: the samples drawn carry their error after the step that used them,
+    # below 1 (the actions lie in [-1, 1], the labels at 0.5); the others kept 1.001.
+    drawn = fit.samples.weight < 1.0
+    assert 100 < drawn.sum() <= 256 and (fit.samples.weight[~drawn] == 1.001).all()
+    assert (fit.samples.weight[drawn] > 1e-3).all()
 
 
 @pytest.fixture(scope="module")
@@ -182,6 +238,10 @@ def test_the_anchor_keeps_ppo_near_the_teacher(tmp_path):
         (
             "train.imitation={teacher:waypoint,steps:1024,learning_rate_final:0}",
             "train.imitation.learning_rate_final=0.0: must be > 0, or null",
+        ),
+        (
+            "train.imitation={teacher:waypoint,steps:1024,priority:-1}",
+            "train.imitation.priority=-1.0: an exponent >= 0 (0: uniform)",
         ),
     ],
 )
