@@ -143,3 +143,39 @@ def test_a_teacher_with_memory_cannot_label_every_few_steps():
     with pytest.raises(ConfigError, match=r"label_every=4: teacher boids keeps memory"):
         build_teacher(ImitationParams(teacher="boids", label_every=4), env)
     assert build_teacher(ImitationParams(teacher="planner", label_every=4), env).stateless
+
+
+def test_a_planner_blind_to_the_map_routes_its_fields_through_the_columns():
+    # One world of the dense layouts: the fields of a planner with field_obstacles=false
+    # ignore the columns (only its rollouts meet them), those of the default route round.
+    overrides = [*DENSE[:-2], "env.n_worlds=1", "train.imitation=null"]
+    fields = {}
+    for blind in (False, True):
+        env = swarmkit.make_env(overrides)
+        planner = CONTROLLERS.build(
+            "planner", {"field_obstacles": not blind}, "controller", env=env
+        )
+        planner.act(env.reset())
+        slot = int(np.flatnonzero(planner.slot_key[0] >= 0)[0])
+        fields[blind] = planner.fields[0, slot].astype(np.float64)
+    batch, h = env.worlds, planner.params.grid_spacing
+    lo = batch.bounds_lo[0]
+    # At each column's centre node against the cheaper node 0.6 m beside it (3 cells
+    # along x): blind, the field rises by at most the 0.6 m between them (at most 1 per
+    # metre in the open); mapped, the centre lies inside the column, where a metre costs
+    # BLOCKED_COST, and is dearer by far.
+    rises = {False: [], True: []}
+    for cx, cy in batch.columns[0, : batch.n_columns[0], :2]:
+        i, k = int(round((cx - lo[0]) / h)), int(round((cy - lo[1]) / h))
+        if not (3 <= i < fields[True].shape[0] - 3 and 0 <= k < fields[True].shape[1]):
+            continue
+        for blind in (False, True):
+            f = fields[blind]
+            rises[blind].append(f[i, k] - min(f[i - 3, k], f[i + 3, k]))
+    assert len(rises[True]) >= 50
+    # Measured: 91 of the 92 blind rises at most 0.6 m (the other, 4.4, is a node by the
+    # wall the field keeps beside its waypoint's disk); the mapped ones 6.6 m and more.
+    blind, mapped = np.array(rises[True]), np.array(rises[False])
+    assert len(blind) >= 50
+    assert (blind <= 0.6 + 1e-5).mean() >= 0.95
+    assert mapped.min() > 5.0
