@@ -12,6 +12,7 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from swarmkit.core.config import (
     CONFIG_NAME,
@@ -144,13 +145,21 @@ def report(exc: BaseException) -> int:
     return EXIT_USAGE
 
 
-def run_hydra_app(name: str, task: Callable[..., object], args: list[str]) -> int:
+def run_hydra_app(
+    name: str, task: Callable[..., object], args: list[str], folder_under: Path | None = None
+) -> int:
     """Run ``task(cfg)`` under ``hydra.main`` so it gets an output folder and sweeps.
 
     The overrides are composed once first (unless sweeping), so a wrong override
-    fails with one line and exit code 2 before Hydra creates any folder.
+    fails with one line and exit code 2 before Hydra creates any folder. With
+    ``folder_under``, a single job that names no ``hydra.run.dir`` gets a new folder
+    there, named by the time (:func:`swarmkit.core.files.new_folder`).
     """
+    import time
+
     import hydra
+
+    from swarmkit.core.files import new_folder
 
     flags = {a for a in args if a.startswith("-")}
     overrides = open_mappings([a for a in args if not a.startswith("-")])
@@ -158,6 +167,9 @@ def run_hydra_app(name: str, task: Callable[..., object], args: list[str]) -> in
         check_sweep(overrides)
     elif not flags & {"-h", "--help", "--hydra-help", "-i", "--info"}:
         compose(overrides)
+        if folder_under is not None and not any(a.startswith("hydra.run.dir=") for a in overrides):
+            folder = new_folder(folder_under, time.strftime("%Y-%m-%d_%H-%M-%S"))
+            overrides = [*overrides, f"hydra.run.dir={folder}"]
 
     def wrapped(cfg: object) -> object:
         try:

@@ -332,8 +332,6 @@ def write_report(
 
 def eval_command(args: list[str]) -> int:
     """``swarmkit eval run=<run dir> | controller=<name> [episodes=100] [overrides]``."""
-    import time
-
     from swarmkit.apps.cli import run_hydra_app
     from swarmkit.apps.export import expand_policy
     from swarmkit.apps.overrides import Rule, refuse_unhonoured
@@ -353,10 +351,9 @@ def eval_command(args: list[str]) -> int:
 
         return run_suite(args, run_dir)
     args = expand_policy(args)
-    if run_dir is not None:
-        # The evaluation's own folder lies inside the run it evaluates.
-        args.append(f"hydra.run.dir={run_dir}/eval/{time.strftime('%Y-%m-%d_%H-%M-%S')}")
-    return run_hydra_app("eval", _eval_task, args)
+    # The evaluation of a run has its folder inside the run it evaluates.
+    under = Path(run_dir) / "eval" if run_dir is not None else Path("runs") / "eval"
+    return run_hydra_app("eval", _eval_task, args, folder_under=under)
 
 
 def _eval_task(cfg: Any) -> None:

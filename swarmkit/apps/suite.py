@@ -20,7 +20,7 @@ from swarmkit.apps.export import Trained
 from swarmkit.apps.overrides import Rule
 from swarmkit.core.config import compose, conf_dir
 from swarmkit.core.errors import ConfigError
-from swarmkit.core.files import write_json
+from swarmkit.core.files import new_folder, write_json
 
 
 def suite_file(name: str) -> Path:
@@ -114,7 +114,6 @@ def run_suite(args: list[str], run_dir: Path | None) -> int:
         episodes = int(given[-1].split("=", 1)[1])
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     base = run_dir / "eval" if run_dir else Path("runs") / "eval"
-    out_dir = base / f"{stamp}_{Path(name).stem}"
     # Compose every case and build its world before flying any, so that a bad case (a
     # misspelt key, a missing mesh file) fails in seconds, not after the others flew.
     trained = Trained.of_run(run_dir) if run_dir else None
@@ -143,7 +142,8 @@ def run_suite(args: list[str], run_dir: Path | None) -> int:
         p = metrics["success_rate"]
         print(f"{case}: success {p:.2f} on {describe_worlds(env)}", flush=True)
     report = {"suite": Path(name).stem, "flown_by": who, "cases": results}
-    out_dir.mkdir(parents=True, exist_ok=True)
+    # Named by the time the suite started, in a folder no other evaluation shares.
+    out_dir = new_folder(base, f"{stamp}_{Path(name).stem}")
     write_json(out_dir / "eval.json", report)
     print_suite(report)
     print(f"wrote {out_dir / 'eval.json'}")

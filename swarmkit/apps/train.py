@@ -572,7 +572,7 @@ def train_command(args: list[str]) -> int:
         if given and "$" not in given[-1]:
             # Checked before Hydra writes its record of this launch into the folder.
             check_free(Path(given[-1]).expanduser().resolve())
-    return run_hydra_app("train", _train_task, args)
+    return run_hydra_app("train", _train_task, args, folder_under=Path("runs") / "train")
 
 
 def as_started(cfg: Any, run_dir: Path) -> dict[str, Any]:

@@ -42,6 +42,22 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def new_folder(parent: str | os.PathLike, name: str) -> Path:
+    """Make and return a new, empty folder ``parent/name``, or ``name-2``, ``name-3``, ...
+    when that one exists: each made by one ``mkdir``, which only one process can win, so
+    two jobs started in the same second never share a folder named by the time."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    n = 1
+    while True:
+        path = parent / (name if n == 1 else f"{name}-{n}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            n += 1
+
+
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically; returns the path."""
     with atomic_path(path) as tmp:

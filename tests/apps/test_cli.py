@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import re
+import time
 
 from tests.cli import swarmkit
 
@@ -85,3 +87,26 @@ def test_a_damaged_experiment_file_is_one_line(tmp_path):
         "error: +experiment=empty: the experiment file is empty or does not start with "
         "`# @package _global_`, so none of its settings would apply\n"
     )
+
+
+def test_an_evaluation_never_writes_into_a_folder_of_the_same_second(tmp_path):
+    # Folders for the next 60 s are taken, as by evaluations started in those seconds:
+    # this one gets a folder of its own beside them (<time>-2), and theirs stay as they were.
+    base = tmp_path / "runs" / "eval"
+    now = time.time()
+    taken = [time.strftime("%Y-%m-%d_%H-%M-%S", time.localtime(now + s)) for s in range(60)]
+    for name in taken:
+        (base / name).mkdir(parents=True)
+        (base / name / "eval.json").write_text('{"flown_by": "another evaluation"}')
+    out = swarmkit(
+        "eval", "controller=waypoint", "episodes=1", "env.max_steps=20",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    mine = [p for p in base.iterdir() if p.name not in taken]
+    assert len(mine) == 1 and mine[0].name[:-2] in taken and mine[0].name.endswith("-2")
+    assert json.loads((mine[0] / "eval.json").read_text())["episodes"]
+    for name in taken:
+        assert json.loads((base / name / "eval.json").read_text()) == {
+            "flown_by": "another evaluation"
+        }

@@ -15,6 +15,7 @@ from swarmkit.core.files import (
     append_line,
     atomic_path,
     check_unlocked,
+    new_folder,
     pid_lock,
     write_json,
     write_text,
@@ -115,3 +116,17 @@ def test_a_second_owner_in_the_same_process_is_refused_too(tmp_path):
 def test_looking_at_a_missing_lock_creates_none(tmp_path):
     check_unlocked(tmp_path / "train.lock")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_new_folder_is_never_one_that_exists(tmp_path):
+    first = new_folder(tmp_path / "runs", "2026-01-01_00-00-00")
+    (first / "kept.txt").write_text("first")
+    second = new_folder(tmp_path / "runs", "2026-01-01_00-00-00")
+    third = new_folder(tmp_path / "runs", "2026-01-01_00-00-00")
+    assert [first.name, second.name, third.name] == [
+        "2026-01-01_00-00-00",
+        "2026-01-01_00-00-00-2",
+        "2026-01-01_00-00-00-3",
+    ]
+    assert (first / "kept.txt").read_text() == "first"
+    assert list(second.iterdir()) == [] and list(third.iterdir()) == []
