@@ -107,7 +107,8 @@ def test_a_prioritized_fit_reweighs_the_samples_it_drew_by_their_new_errors():
     fit.samples.add(obs, labels, np.ones(256))  # every sample at weight 1.001
     fit.fit(updates=4)
     # 4 x 64 draws: the samples drawn carry the error of the step that drew them,
-    # below 1 (the actions lie in [-1, 1], the labels at 0.5); the others kept 1.001.
+    # below 1 (an untrained policy's mean actions lie near 0, the labels at 0.5); the
+    # others kept 1.001.
     drawn = fit.samples.weight < 1.0
     assert 100 < drawn.sum() <= 256 and (fit.samples.weight[~drawn] == 1.001).all()
     assert (fit.samples.weight[drawn] > 1e-3).all()
