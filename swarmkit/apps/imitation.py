@@ -117,8 +117,11 @@ class Samples:
         if self.weight is None:
             return rng.integers(0, self.size, size=n)
         cdf = np.cumsum(self.weight[: self.size])
-        idx = np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right")
-        return np.minimum(idx, self.size - 1)
+        # Sorted points walk the cumulative sum in order (several times faster than
+        # scattered look-ups in a buffer of millions); shuffled after, for the batches.
+        points = np.sort(rng.random(n)) * cdf[-1]
+        idx = np.minimum(np.searchsorted(cdf, points, side="right"), self.size - 1)
+        return rng.permutation(idx)
 
     def reweigh(self, idx: np.ndarray, errors: np.ndarray) -> None:
         """New weights for samples ``idx`` from their latest squared errors."""
