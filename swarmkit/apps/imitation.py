@@ -89,28 +89,29 @@ class Samples:
         self.priority, self.floor = float(priority), float(floor)
         # (squared error + floor) ** priority of each sample
         self.weight = np.zeros(capacity, dtype=np.float64) if priority > 0 else None
+        self.top = 1.0  # the largest weight given so far, for samples added without errors
         self.capacity = capacity
         self.size = 0
         self.next = 0
 
     def add(self, obs: np.ndarray, actions: np.ndarray, errors: np.ndarray | None = None) -> None:
         """Append samples; ``errors`` (squared error per sample) sets their weights, the
-        buffer's largest weight so far when not given (they are drawn soon, as new)."""
+        largest weight given so far (at least 1) when not given: new samples are drawn
+        soon."""
         n = len(obs)
         idx = (self.next + np.arange(n)) % self.capacity
         self.obs[idx] = obs
         self.actions[idx] = actions
         if self.weight is not None:
-            if errors is None:
-                top = self.weight[: self.size].max() if self.size else 1.0
-                self.weight[idx] = top
-            else:
-                self.weight[idx] = self.weights_of(errors)
+            self.weight[idx] = self.top if errors is None else self.weights_of(errors)
         self.next = int((self.next + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
     def weights_of(self, errors: np.ndarray) -> np.ndarray:
-        return (np.asarray(errors, dtype=np.float64) + self.floor) ** self.priority
+        weights = (np.asarray(errors, dtype=np.float64) + self.floor) ** self.priority
+        if len(weights):
+            self.top = max(self.top, float(weights.max()))
+        return weights
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """Indices of ``n`` samples, uniform or by weight (with replacement)."""
@@ -259,7 +260,8 @@ def imitate(
         model.logger.record("imitation/samples", regression.samples.size)
         # The policy's own actions against the labels, at the states of this rollout,
         # before the fit: how far it is from its teacher where it flies.
-        model.logger.record("imitation/disagreement", float(np.mean(disagreement)))
+        if disagreement:
+            model.logger.record("imitation/disagreement", float(np.mean(disagreement)))
         disagreement.clear()
         model.logger.dump(step=model.num_timesteps)
     # PPO's first rollout goes on from here.

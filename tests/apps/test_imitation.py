@@ -74,10 +74,13 @@ def test_prioritized_samples_are_drawn_in_proportion_to_their_weights():
     buf.reweigh(np.array([0, 3]), np.array([0.079, 0.0]))
     freq = np.bincount(buf.draw(rng, 300_000), minlength=4) / 300_000
     assert freq == pytest.approx(np.array([80, 20, 40, 1]) / 141, abs=0.004)
-    # A sample added without an error takes the largest weight there is (0.08), here in
-    # the ring's oldest place (sample 0's).
+    # A sample added without an error takes the largest weight given so far, at least 1
+    # (a new sample is drawn soon), here in the ring's oldest place (sample 0's).
     buf.add(obs[:1], obs[:1])
-    assert buf.weight.tolist() == pytest.approx([0.08, 0.02, 0.04, 0.001])
+    assert buf.weight.tolist() == pytest.approx([1.0, 0.02, 0.04, 0.001])
+    buf.reweigh(np.array([1]), np.array([2.999]))
+    buf.add(obs[:1], obs[:1])  # into sample 1's place: 3.0, the largest since
+    assert buf.weight.tolist() == pytest.approx([1.0, 3.0, 0.04, 0.001])
     # Exponent 0.5: square roots of the weights, 0.1, 0.1414, 0.2 for errors 0.009,
     # 0.019, 0.039; exponent 0 keeps no weights and draws uniformly.
     half = Samples(capacity=3, obs_dim=1, action_dim=1, priority=0.5, floor=1e-3)
