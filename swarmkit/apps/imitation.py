@@ -129,10 +129,6 @@ class Samples:
         if self.weight is not None:
             self.weight[idx] = self.weights_of(errors)
 
-    def sample(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-        idx = self.draw(rng, min(n, self.size))
-        return self.obs[idx], self.actions[idx]
-
 
 class Regression:
     """The policy's mean action regressed onto the teacher's labels (mean squared error,
