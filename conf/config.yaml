@@ -23,6 +23,9 @@ env:
   start_jitter: 0.0    # std of the noise added to each start position, m
   uninformed: []       # agents (index within a world) that do not observe the waypoint
   randomize_dynamics: true  # draw per-episode dynamics parameters (drag) at every reset
+  obs_frames: 1        # frames of its observation each agent's policy sees, newest first
+                       # (1: this step's alone; k: now, and obs_frame_every, 2x ... steps ago)
+  obs_frame_every: 1   # steps between two of those frames
 
 # Added to whichever world is chosen (read by the simulation, not the world plugin):
 world:

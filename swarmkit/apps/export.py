@@ -322,6 +322,7 @@ def interface(
     """Everything a user of the file needs besides the graph, as JSON-ready values."""
     sensor = env.sensor
     layout = sensor.layout
+    frames, every = int(env.params.obs_frames), int(env.params.obs_frame_every)
     blocks = [
         {
             "name": c.name,
@@ -337,7 +338,7 @@ def interface(
     return {
         "format": FORMAT,
         "swarmkit_version": _version(),
-        "input": {"name": INPUT, "shape": ["batch", sensor.obs_dim], "dtype": "float32"},
+        "input": {"name": INPUT, "shape": ["batch", frames * sensor.obs_dim], "dtype": "float32"},
         "output": {
             "name": OUTPUT,
             "shape": ["batch", int(model.action_space.shape[0])],
@@ -352,6 +353,15 @@ def interface(
             "raw": "unnormalized, as the env's sensor writes it; the graph normalizes",
             # The sensor's own account of its blocks: ray and sector order, padding ...
             "description": inspect.cleandoc(type(sensor).__doc__ or ""),
+            # The input holds `count` such observations, newest first (blocks above index
+            # the newest); a deployment keeps the last ones itself.
+            "history": {
+                "count": frames,
+                "every_steps": every,
+                "every_s": every * float(env.params.dt),
+                "order": "newest first: [o(t), o(t - every), ..., o(t - (count - 1) every)]",
+                "episode_start": "every frame holds the first observation",
+            },
         },
         "sensor": sensor_cfg,
         "dt": float(env.params.dt),
@@ -473,6 +483,12 @@ class OnnxPolicy:
         out = []
         if env.n_agents != info["n_agents"]:
             out.append(f"env.n_agents={env.n_agents} (made for {info['n_agents']})")
+        history = info["observation"].get("history", {"count": 1, "every_steps": 1})
+        frames, every = env.params.obs_frames, env.params.obs_frame_every
+        if frames != history["count"]:
+            out.append(f"env.obs_frames={frames} (made for {history['count']})")
+        elif frames > 1 and every != history["every_steps"]:
+            out.append(f"env.obs_frame_every={every} (made for {history['every_steps']})")
         name = env.sensor.plugin_name
         if name != info["observation"]["sensor"]:
             out.append(f"sensor={name} (made for {info['observation']['sensor']})")
@@ -660,6 +676,8 @@ def differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
     for path in diff_paths(a, b):
         now, then = _at(a, path), _at(b, path)
         name = ".".join(map(str, path))
+        if then is _MISSING and _env_default(path) == now:
+            continue  # an env setting newer than the run, whose default the run flies
         if then is _MISSING:
             out.append(f"{name} (today {now!r}, trained without it)")
         elif now is _MISSING:
@@ -667,6 +685,26 @@ def differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
         else:
             out.append(f"{name} (today {now!r}, trained {then!r})")
     return out
+
+
+def _env_default(path: tuple) -> Any:
+    """The default of an ``env`` setting at ``path``; ``_MISSING`` for any other path.
+
+    The simulation reads a missing ``env`` key as its default, so a run whose config
+    predates a setting flies that setting's default: no difference worth a note when
+    today's files give the same value."""
+    import dataclasses
+
+    from swarmkit.core.simulation import EnvParams
+
+    if len(path) != 2 or path[0] != "env":
+        return _MISSING
+    for f in dataclasses.fields(EnvParams):
+        if f.name == path[1]:
+            if f.default is not dataclasses.MISSING:
+                return f.default
+            return f.default_factory()  # type: ignore[misc]
+    return _MISSING
 
 
 def diff_paths(a: Any, b: Any, path: tuple = ()) -> list[tuple]:

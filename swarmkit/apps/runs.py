@@ -223,8 +223,8 @@ def load_policy(run_dir: Path, which: str, env: Any) -> tuple[Callable, str, dic
     if want != got:
         raise ConfigError(
             f"run={run_dir}: the policy {model_path} observes {want} values but this env "
-            f"gives {got} (expected {want}, got {got}); keep the sensor and env.n_agents "
-            "of the run"
+            f"gives {got} (expected {want}, got {got}); keep the sensor, env.n_agents and "
+            "env.obs_frames of the run"
         )
     norm = load_stats(stats_path, env, f"checkpoint={which}") if stats_path else None
     if norm is not None:

@@ -23,6 +23,7 @@ from gymnasium import spaces
 
 from swarmkit.core.episode import RUNNING, episode_kernel
 from swarmkit.core.errors import ConfigError, require
+from swarmkit.core.history import ObservationHistory
 from swarmkit.core.registry import DYNAMICS, RESETS, SENSORS, WORLDS, make_params
 from swarmkit.core.reward import StepContext
 from swarmkit.core.reward_manager import RewardManager
@@ -44,6 +45,8 @@ class EnvParams:
         default_factory=list
     )  # agents (index in a world) without waypoint
     randomize_dynamics: bool = True  # draw per-episode dynamics parameters (drag) at resets
+    obs_frames: int = 1  # frames of each agent's observation the policy sees, newest first
+    obs_frame_every: int = 1  # steps between two of those frames
 
     def __post_init__(self) -> None:
         require(self.n_worlds >= 1, "n_worlds", self.n_worlds, "must be at least 1")
@@ -58,6 +61,18 @@ class EnvParams:
             "must be >= 0 (m); 0 flies the agents at agent_radius",
         )
         require(self.start_jitter >= 0, "start_jitter", self.start_jitter, "must be >= 0 (m)")
+        require(
+            self.obs_frames >= 1,
+            "obs_frames",
+            self.obs_frames,
+            "must be at least 1 (1: the observation of this step alone)",
+        )
+        require(
+            self.obs_frame_every >= 1,
+            "obs_frame_every",
+            self.obs_frame_every,
+            "must be at least 1 (steps between two stacked frames)",
+        )
         bad = [i for i in self.uninformed if not 0 <= i < self.n_agents]
         require(
             not bad,
@@ -166,6 +181,12 @@ class Simulation:
         self.reason = np.zeros(W, dtype=np.int8)
         self.min_distance = np.zeros(W)
         self.obs = np.zeros((W, A, self.sensor.obs_dim), dtype=np.float32)
+        # With a memory, the policy sees its last frames (``history.stacked``), not ``obs``.
+        self.history = (
+            ObservationHistory(W, A, self.sensor.obs_dim, p.obs_frames, p.obs_frame_every)
+            if p.obs_frames > 1
+            else None
+        )
         self.reward = np.zeros((W, A))
         self._all_worlds = np.arange(W, dtype=np.int64)
         self.ctx = StepContext(
@@ -189,7 +210,9 @@ class Simulation:
         self.reset_strategy = RESETS.build(name, rparams, "reset", env=self)
 
         self.num_agents = W * A  # agents of all worlds, the flat batch a policy sees
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.sensor.obs_dim,), np.float32)
+        self.observation_space = spaces.Box(
+            -np.inf, np.inf, (p.obs_frames * self.sensor.obs_dim,), np.float32
+        )
         self.action_space = spaces.Box(-1.0, 1.0, (self.dynamics.action_dim,), np.float32)
         self._clipped: np.ndarray | None = None
         self._record_done(np.zeros(0, dtype=np.int64))
@@ -307,10 +330,18 @@ class Simulation:
         )
         if worlds is None:
             self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)
-            return
-        self.sensor.observe_worlds(
-            worlds, self.state, self.next_target, self.informed, self.obs, rng=self.rng
-        )
+        else:
+            self.sensor.observe_worlds(
+                worlds, self.state, self.next_target, self.informed, self.obs, rng=self.rng
+            )
+        if self.history is not None:
+            self.history.restart(self.obs, self._all_worlds if worlds is None else worlds)
+
+    @property
+    def policy_obs(self) -> np.ndarray:
+        """What the policy sees, (W, A, obs_frames * obs_dim): ``obs``, or with
+        ``env.obs_frames > 1`` its last frames, newest first."""
+        return self.obs if self.history is None else self.history.stacked
 
     # -- stepping ----------------------------------------------------------------------
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
@@ -392,6 +423,8 @@ class Simulation:
         )
         np.not_equal(self.collided, 0, out=self.collided_any)
         self.sensor.observe(self.state, self.next_target, self.informed, self.obs, rng=self.rng)
+        if self.history is not None:
+            self.history.push(self.obs)
         self.rewards.compute(self.ctx, self.reward)
         self.episode_return += self.reward
         self.reset_strategy.after_step(self.passed, self.reason)
@@ -404,7 +437,7 @@ class Simulation:
         dones = np.zeros((W, A), dtype=bool)
         dones[done_worlds] = True
         return (
-            self.obs.reshape(W * A, -1),
+            self.policy_obs.reshape(W * A, -1),
             self.reward.reshape(-1).astype(np.float32),
             dones.reshape(-1),
         )
@@ -413,7 +446,7 @@ class Simulation:
         """Keep what finished worlds looked like before their reset (for infos, evaluation)."""
         self.done_worlds = done_worlds
         self.done_reasons = self.reason[done_worlds].copy()
-        self.terminal_obs = self.obs[done_worlds].copy()
+        self.terminal_obs = self.policy_obs[done_worlds].copy()
         self.terminal_state = self.state[done_worlds].copy()
         self.done_steps = self.steps[done_worlds].copy()
         self.done_returns = self.episode_return[done_worlds].copy()
@@ -433,7 +466,7 @@ class Simulation:
         self.scene.restart()
         self.reset_worlds(np.arange(self.n_worlds))
         self._observe()
-        return self.obs.reshape(self.num_agents, -1).copy()
+        return self.policy_obs.reshape(self.num_agents, -1).copy()
 
     # -- conveniences ------------------------------------------------------------------
     @property

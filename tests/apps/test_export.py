@@ -130,6 +130,8 @@ def test_the_file_holds_the_graph_and_describes_its_interface(run_dir, exported)
         ("sectors", 18, 24, "-", "m"),
     ]
     assert set(info["observation"]["frames"]) == {"world", "body->world", "-"}
+    history = info["observation"]["history"]
+    assert (history["count"], history["every_steps"], history["every_s"]) == (1, 1, 0.02)
     sensor = info["sensor"]
     assert (sensor["name"], sensor["n_rays"], sensor["n_sectors"]) == ("lidar", 60, 6)
     assert (sensor["max_range"], sensor["neighbours"]) == (10.0, 1)
@@ -460,6 +462,40 @@ def test_eval_refuses_a_file_for_other_observations(exported, tmp_path):
     assert "expected 24, got 33" in line
     assert "env.n_agents=3 (made for 2), sensor.n_sectors=12 (made for 6)" in line
     assert not list(tmp_path.rglob("eval.json"))
+
+
+def test_eval_refuses_a_file_for_one_frame_in_an_env_of_two(exported, tmp_path):
+    shutil.copy(exported, tmp_path / "policy.onnx")
+    line = _one_error_line(
+        run("eval", "policy=policy.onnx", "env.obs_frames=2", "episodes=2", cwd=tmp_path)
+    )
+    assert f"observes {OBS_DIM} values" in line and f"got {2 * OBS_DIM}" in line
+    assert line.endswith("env.obs_frames=2 (made for 1)")
+
+
+def test_a_policy_with_a_memory_of_frames_exports_and_flies_as_sb3_does(tmp_path):
+    """Trained on 3 frames 5 steps apart, the file takes 3 x 24 values, says so, and
+    flies 20 episodes as SB3 flies them."""
+    out = run(
+        "train", *TINY, "env.obs_frames=3", "env.obs_frame_every=5", "train.record_every=0",
+        "train.threads=1", cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("run directory: "))
+    run_dir = Path(line.split(": ", 1)[1])
+    out = run("export", f"run={run_dir}", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    info = json.loads((run_dir / "best" / "model.json").read_text())
+    assert info["input"]["shape"] == ["batch", 3 * OBS_DIM]
+    assert info["observation"]["dim"] == OBS_DIM and info["observation"]["blocks"][-1]["stop"] == 24
+    history = info["observation"]["history"]
+    assert (history["count"], history["every_steps"], history["every_s"]) == (3, 5, 0.1)
+    assert info["parity"]["max_abs_diff"] <= 1e-5
+    sb3 = _metrics(run_dir, {}, 20)
+    ort = _metrics(run_dir, {"policy": "onnx"}, 20)
+    assert sum(sb3["end_reasons"].values()) == 20
+    assert ort["end_reasons"] == sb3["end_reasons"]
+    assert ort["track_fraction"] == pytest.approx(sb3["track_fraction"], abs=1e-4)
 
 
 def test_eval_refuses_a_broken_file_and_a_wrong_pair_of_actors(tmp_path, capsys):

@@ -119,6 +119,8 @@ def test_a_run_flies_every_case_with_the_sensor_it_trained_with(tmp_path):
     config = to_plain(compose(run))
     config["sensor"]["n_sectors"] = 6
     del config["sensor"]["waypoint_range"]
+    # Nor had the env a memory of frames: a run without the setting flies its default, 1.
+    del config["env"]["obs_frames"], config["env"]["obs_frame_every"]
     (tmp_path / ".hydra").mkdir()
     (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(run))
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
@@ -129,6 +131,7 @@ def test_a_run_flies_every_case_with_the_sensor_it_trained_with(tmp_path):
     assert flown["sensor"]["n_sectors"] == 6 and "waypoint_range" not in flown["sensor"]
     assert "sensor.n_sectors (today 12, trained 6)" in drift
     assert "sensor.waypoint_range (today 8.0, trained without it)" in drift
+    assert "obs_frame" not in drift  # today's files give the default the run flies
     assert flown["world"]["n_columns"] == 100  # the case's world, as for every flyer
     # A typed override is the user's: it flies, and no note names it.
     flown, drift = episodes_of_case(
@@ -167,3 +170,25 @@ def test_a_run_trained_with_rewind_resets_flies_the_suite_from_the_starts(tmp_pa
         flown, _ = episodes_of_case(rest, common, cases[case], Trained.of_run(run_dir))
         assert flown["reset"] == {"name": "start"}
         assert flown["sensor"]["n_sectors"] == 12  # the rest of the run's config flies
+
+def test_a_run_older_than_a_setting_it_would_fly_otherwise_today_gets_a_note(tmp_path):
+    """Where today's files give a run's experiment a memory of 3 frames, a run recorded
+    without the setting flies 1, and the note says so."""
+    import yaml
+
+    from swarmkit.apps.export import Trained
+    from swarmkit.apps.suite import episodes_of_case
+    from swarmkit.core.config import compose
+    from swarmkit.core.env import to_plain
+
+    run = ["+experiment=generalize", "env.obs_frames=3"]
+    config = to_plain(compose(run))
+    del config["env"]["obs_frames"]
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "overrides.yaml").write_text(yaml.safe_dump(run))
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
+    _, common, cases = load_suite("heldout")
+    flown, drift = episodes_of_case(run, common, cases["columns"], Trained.of_run(tmp_path))
+    assert "obs_frames" not in flown["env"]
+    assert "env.obs_frames (today 3, trained without it)" in drift
+    assert "obs_frame_every" not in drift  # recorded, and the same
