@@ -570,7 +570,8 @@ def _root(a: np.ndarray) -> np.ndarray:
 def env_arrays(env: Any) -> tuple[dict[str, int], dict[str, int]]:
     """Bytes of every array the env holds besides the world, by owner and attribute.
 
-    Walks the env and the objects it builds (sensor, dynamics, rewards, reset strategy).
+    Walks the env and the objects it builds (sensor, dynamics, rewards, reset strategy,
+    observation history).
     Returns two maps: the arrays whose first or second axis is the world or agent count
     (stacks of per-term values put the term first), which grow with the swarm, and the
     others, whose size does not (a shared checkpoint pool, constant tables). Views are
@@ -591,6 +592,8 @@ def env_arrays(env: Any) -> tuple[dict[str, int], dict[str, int]]:
         ("scene", env.scene),
     ]
     owners += [(f"reward.{n}", t) for n, t in zip(env.rewards.names, env.rewards.terms)]
+    if env.history is not None:  # the frames of a memory (env.obs_frames > 1)
+        owners.append(("history", env.history))
     world = {id(_root(a)) for a in vars(env.world).values() if isinstance(a, np.ndarray)}
     world |= {id(_root(env.world.esdf.values))}
     seen: set[int] = set(world)

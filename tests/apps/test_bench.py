@@ -127,6 +127,15 @@ def test_memory_counts_state_once_and_skips_the_world():
     assert np.all(np.array(list(growing.values())) > 0)
 
 
+def test_a_memory_of_frames_is_counted_per_agent():
+    env = make_env(["env.n_worlds=8", "reset=start", "env.obs_frames=4", "env.obs_frame_every=5"])
+    growing, _ = env_arrays(env)
+    D = env.sensor.obs_dim
+    # A ring of (4 - 1) x 5 + 1 = 16 frames and the 4 stacked, float32, for 32 agents.
+    assert growing["history.ring"] == 8 * 4 * 16 * D * 4
+    assert growing["history.stacked"] == 8 * 4 * 4 * D * 4
+
+
 def test_checkpoint_pool_is_fixed_and_per_world_buffers_grow():
     base = ["env.n_worlds=8", "reset=checkpoint"]
     pool_growing, pool_fixed = env_arrays(make_env([*base, "reset.capacity=256"]))
