@@ -149,6 +149,25 @@ class Regression:
             params.priority_floor,
         )  # fmt: skip
 
+    def _normalizer(self) -> Any:
+        """The running normalization of the observations as a float32 torch function,
+        with the statistics of now (the env updates them between fits, not during one).
+
+        VecNormalize's own ``normalize_obs`` works in float64 and cost a tenth of a fit
+        on observations of a few hundred values; the regression needs no more than the
+        float32 the policy computes in."""
+        import torch
+
+        if self.norm is None or not self.norm.norm_obs:
+            return lambda obs: obs
+        rms, device = self.norm.obs_rms, self.policy.device
+        shift = torch.as_tensor(rms.mean, dtype=torch.float32, device=device)
+        scale = torch.as_tensor(
+            1.0 / np.sqrt(rms.var + self.norm.epsilon), dtype=torch.float32, device=device
+        )
+        clip = float(self.norm.clip_obs)
+        return lambda obs: ((obs - shift) * scale).clamp_(-clip, clip)
+
     def fit(self, updates: int, learning_rate: float | None = None) -> float:
         """``updates`` gradient steps on minibatches from the buffer, at ``learning_rate``
         when given; their mean loss."""
@@ -158,17 +177,15 @@ class Regression:
             for group in self.optimizer.param_groups:
                 group["lr"] = learning_rate
         losses = []
+        normalize = self._normalizer()
         self.policy.set_training_mode(True)
         # The weights' cumulative sum is taken once for all of this fit's draws; the
         # errors of the drawn samples update the weights for the next fit.
         draws = self.samples.draw(self.rng, updates * min(self.batch_size, self.samples.size))
         for idx in np.split(draws, updates):
-            batch_obs, batch_actions = self.samples.obs[idx], self.samples.actions[idx]
-            if self.norm is not None:
-                batch_obs = self.norm.normalize_obs(batch_obs)
             device = self.policy.device
-            obs_t = torch.as_tensor(batch_obs, dtype=torch.float32, device=device)
-            target = torch.as_tensor(batch_actions, dtype=torch.float32, device=device)
+            obs_t = normalize(torch.as_tensor(self.samples.obs[idx], device=device))
+            target = torch.as_tensor(self.samples.actions[idx], device=device)
             mean = self.policy.get_distribution(obs_t).distribution.mean
             per_sample = ((mean - target) ** 2).mean(dim=1)
             loss = per_sample.mean()
