@@ -5,7 +5,8 @@
 in ``swarmkit bench``) and times every stage of ``SwarmVecEnv.step_arrays`` by wrapping
 it: the action check, dynamics, episode kernel, sensor, reward terms, reset strategy,
 the bookkeeping of finished worlds, resets and the layout and track draws inside them
-(``world.layouts=per_world``, ``world.track=random``). What no stage accounts for is the
+(``world.layouts=per_world``, ``world.track=random``), and with ``env.obs_frames > 1``
+the observation history. What no stage accounts for is the
 NumPy glue between them. Wrapping adds a few hundred nanoseconds per stage and step, nothing per
 agent.
 """
@@ -68,6 +69,9 @@ def main() -> None:
     timed(sim, "_record_done", "finished worlds' records")
     timed(sim, "reset_worlds", "resets, besides the draws")
     timed(sim.scene, "new_episodes", "layout and track draws")
+    if sim.history is not None:  # env.obs_frames > 1
+        timed(sim.history, "push", "observation history, push")
+        timed(sim.history, "restart", "observation history, restarts")
 
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (env.num_envs, env.action_space.shape[0])).astype(np.float32)
