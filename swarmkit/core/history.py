@@ -27,7 +27,7 @@ class ObservationHistory:
     """
 
     def __init__(self, n_worlds: int, n_agents: int, obs_dim: int, frames: int, every: int):
-        self.frames, self.every, self.obs_dim = int(frames), int(every), int(obs_dim)
+        self.frames, self.every = int(frames), int(every)
         self.length = (self.frames - 1) * self.every + 1
         self.ring = np.zeros((n_worlds, n_agents, self.length, obs_dim), dtype=np.float32)
         self.stacked = np.zeros((n_worlds, n_agents, self.frames * obs_dim), dtype=np.float32)

@@ -375,10 +375,10 @@ class Simulation:
     def step_arrays(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One step of every world without building SB3's ``infos``.
 
-        Returns the observations (W*A, obs_dim) float32 (for finished worlds, the first
-        of the next episode), rewards (W*A,) and dones (W*A,). The finished worlds, their
-        end reasons and terminal observations are in ``self.done_worlds``,
-        ``self.done_reasons`` and ``self.terminal_obs``.
+        Returns the observations (W*A, obs_frames * obs_dim) float32 (for finished
+        worlds, the first of the next episode), rewards (W*A,) and dones (W*A,). The
+        finished worlds, their end reasons and terminal observations are in
+        ``self.done_worlds``, ``self.done_reasons`` and ``self.terminal_obs``.
         """
         a = self.check_actions(actions)
         W, A = self.n_worlds, self.n_agents
