@@ -16,8 +16,11 @@ the policy learns to act as a controller plugin does, from the same observations
   agent is the label; once it flies no world, a stateless teacher (the planner) is asked
   only every ``label_every``-th step;
 - after each rollout the policy's mean action is regressed onto the labels (mean squared
-  error) over a buffer of the most recent samples, observations normalized by the
-  training's running statistics;
+  error, or with ``loss: l1`` mean absolute error) over a buffer of the most recent
+  samples, observations normalized by the training's running statistics. Where the
+  labels of one observation split two ways (round a column left or right), the squared
+  error's fit tends to their mean, which may fly between the two; the absolute error's
+  tends to each entry's median, which lies with the larger share;
 - with ``priority`` > 0 the minibatches favour the samples the policy gets most wrong
   (prioritized replay, Schaul et al. 2016, here for a regression): each is drawn with
   probability proportional to (its squared error + ``priority_floor``) ** ``priority``,
@@ -131,8 +134,8 @@ class Samples:
 
 
 class Regression:
-    """The policy's mean action regressed onto the teacher's labels (mean squared error,
-    Adam on the actor) over a buffer of the most recent raw observations and labels,
+    """The policy's mean action regressed onto the teacher's labels (``params.loss``: mean
+    squared or absolute error, Adam on the actor) over a buffer of the most recent raw observations and labels,
     normalized by ``norm``'s running statistics when the training normalizes."""
 
     def __init__(
@@ -142,6 +145,7 @@ class Regression:
 
         self.policy, self.norm, self.rng = policy, norm, rng
         self.batch_size = params.batch_size
+        self.absolute = params.loss == "l1"
         self.optimizer = torch.optim.Adam(actor_parameters(policy), lr=params.learning_rate)
         obs_dim = policy.observation_space.shape[0]
         self.samples = Samples(
@@ -187,13 +191,14 @@ class Regression:
             obs_t = normalize(torch.as_tensor(self.samples.obs[idx], device=device))
             target = torch.as_tensor(self.samples.actions[idx], device=device)
             mean = self.policy.get_distribution(obs_t).distribution.mean
-            per_sample = ((mean - target) ** 2).mean(dim=1)
-            loss = per_sample.mean()
+            error = mean - target
+            squared = (error**2).mean(dim=1)  # per sample; the priorities' measure either way
+            loss = error.abs().mean() if self.absolute else squared.mean()
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
             losses.append(loss.item())
-            self.samples.reweigh(idx, per_sample.detach().cpu().numpy())
+            self.samples.reweigh(idx, squared.detach().cpu().numpy())
         self.policy.set_training_mode(False)
         return float(np.mean(losses))
 

@@ -16,6 +16,9 @@ from swarmkit.core.errors import ConfigError, require
 from swarmkit.core.procedural import HELD_OUT_START
 from swarmkit.core.registry import make_params
 
+# The regression losses of train.imitation.loss.
+LOSSES = ("mse", "l1")
+
 
 @dataclass
 class AlgoParams:
@@ -116,6 +119,9 @@ class ImitationParams:
     # squared error + priority_floor) ** priority; 0: uniformly.
     priority: float = 0.0
     priority_floor: float = 1e-3
+    # The regression's loss on each action entry: mse (squared error: the labels' mean
+    # given the observation) or l1 (absolute error: their median).
+    loss: str = "mse"
 
     def __post_init__(self) -> None:
         require(self.steps >= 0, "steps", self.steps, "must be >= 0 (0: no phase)")
@@ -142,6 +148,7 @@ class ImitationParams:
         require(self.anchor_updates >= 0, "anchor_updates", self.anchor_updates, "must be >= 0")
         require(self.priority >= 0, "priority", self.priority, "an exponent >= 0 (0: uniform)")
         require(self.priority_floor > 0, "priority_floor", self.priority_floor, "must be positive")
+        require(self.loss in LOSSES, "loss", self.loss, f"one of {', '.join(LOSSES)}")
 
     def regression_rate(self, done: int) -> float:
         """The regression's step size ``done`` agent-steps into the phase."""

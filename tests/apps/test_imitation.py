@@ -117,6 +117,33 @@ def test_a_prioritized_fit_reweighs_the_samples_it_drew_by_their_new_errors():
     assert (fit.samples.weight[drawn] > 1e-3).all()
 
 
+@pytest.mark.parametrize("loss, want", [("mse", 0.24), ("l1", 0.6)])
+def test_labels_split_two_ways_fit_to_their_mean_or_to_their_median(loss, want):
+    from stable_baselines3 import PPO
+
+    from swarmkit.apps.imitation import Regression
+
+    env = make_env(["env.n_worlds=2"])
+    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
+    params = ImitationParams(
+        teacher="waypoint", batch_size=256, buffer=1000, learning_rate=1e-2, loss=loss
+    )
+    fit = Regression(model.policy, params, None, np.random.default_rng(0))
+    D, A = env.observation_space.shape[0], env.action_space.shape[0]
+    # One observation, labelled +0.6 in 700 samples and -0.6 in 300: the mean is
+    # 0.7 * 0.6 - 0.3 * 0.6 = 0.24, the median +0.6.
+    labels = np.where(np.arange(1000) < 700, 0.6, -0.6).astype(np.float32)
+    fit.samples.add(np.zeros((1000, D), np.float32), np.repeat(labels[:, None], A, axis=1))
+    fit.fit(updates=400)
+    action = model.predict(np.zeros((1, D), np.float32), deterministic=True)[0]
+    assert action == pytest.approx(np.full((1, A), want), abs=0.03)
+
+
+def test_an_unknown_regression_loss_is_refused_with_those_allowed():
+    with pytest.raises(ValueError, match="loss='huber': one of mse, l1"):
+        ImitationParams(teacher="planner", loss="huber")
+
+
 def test_the_fit_normalizes_as_vecnormalize_does_in_float32():
     import torch
     from stable_baselines3 import PPO
