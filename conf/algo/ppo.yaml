@@ -16,6 +16,7 @@ vf_coef: 0.5             # value loss weight
 max_grad_norm: 0.5       # gradient clipping
 target_kl: null          # stop an update early past this KL (null: never)
 log_std_init: -1.0       # initial log std of the Gaussian policy (std 0.37: at -0.5 the body-rate noise flips the vehicles before they learn to hover)
+action_bins: null        # a histogram over this many bins per action entry instead of a Gaussian (null: Gaussian)
 normalize_obs: true      # running normalization of observations (saved with checkpoints)
 normalize_reward: true   # running normalization of returns
 device: cpu              # torch device

@@ -16,6 +16,7 @@ vf_coef: 0.5             # SB3 default
 max_grad_norm: 0.5       # SB3 default
 target_kl: null          # SB3 default
 log_std_init: 0.0        # SB3 default
+action_bins: null        # a histogram over this many bins per action entry instead of a Gaussian (null: Gaussian)
 normalize_obs: false     # the thesis used none
 normalize_reward: false
 device: cpu

@@ -522,8 +522,7 @@ def bench_ppo(plan: Plan, overrides: Sequence[str], report: Report) -> None:
             timed, norm_obs=algo.normalize_obs, norm_reward=algo.normalize_reward, gamma=algo.gamma
         )
         model = PPO(
-            "MlpPolicy",
-            venv,
+            env=venv,
             seed=int(plain.get("seed", 0)),
             verbose=0,
             **_ppo_kwargs(algo, env.num_envs),

@@ -72,9 +72,10 @@ def _sha256(path: Path) -> str:
 def actor_layers(model: Any, model_path: Path) -> list[tuple[str, Any]]:
     """The deterministic actor of an SB3 ``MlpPolicy`` as ``(op, params)`` steps.
 
-    ``("Gemm", (W, b))`` for a linear layer (y = x W^T + b, as torch's ``Linear``), or an
-    activation's ONNX op with its attributes. Anything else is refused: the graph must
-    compute exactly what ``predict(deterministic=True)`` does.
+    ``("Gemm", (W, b))`` for a linear layer (y = x W^T + b, as torch's ``Linear``), an
+    activation's ONNX op with its attributes, and last, for a binned policy,
+    ``("BinnedMode", (action_dim, bins))``: its logits to the refined mode. Anything else
+    is refused: the graph must compute exactly what ``predict(deterministic=True)`` does.
     """
     from stable_baselines3.common.distributions import (
         DiagGaussianDistribution,
@@ -83,14 +84,20 @@ def actor_layers(model: Any, model_path: Path) -> list[tuple[str, Any]]:
     from stable_baselines3.common.torch_layers import FlattenExtractor
     from torch import nn
 
+    from swarmkit.apps.policies import BinnedDistribution
+
     policy = model.policy
     refuse = f"{model_path}: cannot export {type(policy).__name__}"
     if not isinstance(getattr(policy, "pi_features_extractor", None), FlattenExtractor):
         raise ConfigError(f"{refuse}: only an MlpPolicy over a flat observation is exported")
     if policy.squash_output or not isinstance(
-        policy.action_dist, DiagGaussianDistribution | StateDependentNoiseDistribution
+        policy.action_dist,
+        DiagGaussianDistribution | StateDependentNoiseDistribution | BinnedDistribution,
     ):
-        raise ConfigError(f"{refuse}: only unsquashed Gaussian actions are exported")
+        raise ConfigError(
+            f"{refuse}: only unsquashed Gaussian or binned (algo.action_bins) actions are "
+            "exported"
+        )
     activations: dict[type, Callable[[nn.Module], tuple[str, dict]]] = {
         nn.ReLU: lambda m: ("Relu", {}),
         nn.Tanh: lambda m: ("Tanh", {}),
@@ -114,7 +121,37 @@ def actor_layers(model: Any, model_path: Path) -> list[tuple[str, Any]]:
             steps.append(activations[type(module)](module))
         else:
             raise ConfigError(f"{refuse}: its layer {type(module).__name__} has no ONNX form here")
+    if isinstance(policy.action_dist, BinnedDistribution):
+        steps.append(("BinnedMode", (policy.action_dist.action_dim, policy.action_dist.bins)))
     return steps
+
+
+def binned_mode_nodes(x: str, y: str, action_dim: int, bins: int, const: Callable) -> list:
+    """ONNX nodes from ``x``, (batch, action_dim * bins) logits, to ``y``, (batch,
+    action_dim) actions: :func:`swarmkit.apps.policies.refined_mode`, the centres of the
+    most likely bin and its two neighbours weighted by their probabilities."""
+    from onnx import TensorProto, helper
+
+    from swarmkit.apps.policies import bin_centres
+
+    i64, f32 = np.int64, np.float32
+    node = helper.make_node
+    return [
+        node("Reshape", [x, const("bins_shape", [0, action_dim, bins], i64)], ["logits"]),
+        node("ArgMax", ["logits"], ["best"], axis=2, keepdims=1),
+        node("Sub", [const("bin_index", np.arange(bins), i64), "best"], ["offset"]),
+        node("Abs", ["offset"], ["distance"]),
+        node("LessOrEqual", ["distance", const("one_bin", 1, i64)], ["near_bool"]),
+        node("Cast", ["near_bool"], ["near"], to=TensorProto.FLOAT),
+        node("ReduceMax", ["logits"], ["top"], axes=[2], keepdims=1),
+        node("Sub", ["logits", "top"], ["shifted"]),
+        node("Exp", ["shifted"], ["odds"]),
+        node("Mul", ["odds", "near"], ["weight"]),
+        node("Mul", ["weight", const("bin_centres", bin_centres(bins), f32)], ["moment"]),
+        node("ReduceSum", ["moment", const("bin_axis", [2], i64)], ["moment_sum"], keepdims=0),
+        node("ReduceSum", ["weight", "bin_axis"], ["weight_sum"], keepdims=0),
+        node("Div", ["moment_sum", "weight_sum"], [y]),
+    ]  # fmt: skip
 
 
 def policy_graph(model: Any, norm: Any | None, model_path: Path) -> Any:
@@ -175,6 +212,8 @@ def policy_graph(model: Any, norm: Any | None, model_path: Path) -> Any:
                     transB=1,
                 )
             )
+        elif op == "BinnedMode":
+            nodes += binned_mode_nodes(x, y, *params, const)
         else:
             nodes.append(helper.make_node(op, [x], [y], **params))
         x = y

@@ -135,17 +135,22 @@ class Samples:
 
 class Regression:
     """The policy's mean action regressed onto the teacher's labels (``params.loss``: mean
-    squared or absolute error, Adam on the actor) over a buffer of the most recent raw observations and labels,
-    normalized by ``norm``'s running statistics when the training normalizes."""
+    squared or absolute error; for a :class:`BinnedPolicy` its histograms' cross-entropy
+    onto the two-hot labels; Adam on the actor) over a buffer of the most recent raw
+    observations and labels, normalized by ``norm``'s running statistics when the
+    training normalizes."""
 
     def __init__(
         self, policy: Any, params: ImitationParams, norm: Any | None, rng: np.random.Generator
     ) -> None:
         import torch
 
+        from swarmkit.apps.policies import BinnedPolicy
+
         self.policy, self.norm, self.rng = policy, norm, rng
         self.batch_size = params.batch_size
         self.absolute = params.loss == "l1"
+        self.binned = isinstance(policy, BinnedPolicy)
         self.optimizer = torch.optim.Adam(actor_parameters(policy), lr=params.learning_rate)
         obs_dim = policy.observation_space.shape[0]
         self.samples = Samples(
@@ -190,10 +195,16 @@ class Regression:
             device = self.policy.device
             obs_t = normalize(torch.as_tensor(self.samples.obs[idx], device=device))
             target = torch.as_tensor(self.samples.actions[idx], device=device)
-            mean = self.policy.get_distribution(obs_t).distribution.mean
-            error = mean - target
-            squared = (error**2).mean(dim=1)  # per sample; the priorities' measure either way
-            loss = error.abs().mean() if self.absolute else squared.mean()
+            dist = self.policy.get_distribution(obs_t)
+            if self.binned:
+                # Cross-entropy onto the two-hot labels; the error of the refined mode
+                # (the action flown) weighs the samples.
+                loss = dist.cross_entropy(target).mean()
+                squared = ((dist.mode().detach() - target) ** 2).mean(dim=1)
+            else:
+                error = dist.distribution.mean - target
+                squared = (error**2).mean(dim=1)  # per sample; the priorities' measure
+                loss = error.abs().mean() if self.absolute else squared.mean()
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()

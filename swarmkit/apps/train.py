@@ -41,6 +41,9 @@ class AlgoParams:
     max_grad_norm: float = 0.5  # gradient clipping
     target_kl: float | None = None  # stop an update's epochs early past this KL
     log_std_init: float = -1.0  # initial log std of the Gaussian policy
+    # Each action entry a histogram over this many equal bins of [-1, 1] instead of a
+    # Gaussian (swarmkit.apps.policies); null: the Gaussian.
+    action_bins: int | None = None
     normalize_obs: bool = True  # running mean/std normalization of observations
     normalize_reward: bool = True  # running normalization of returns
     device: str = "cpu"  # torch device
@@ -62,6 +65,8 @@ class AlgoParams:
         require(self.learning_rate > 0, "learning_rate", self.learning_rate, "must be positive")
         require(0 < self.gamma <= 1, "gamma", self.gamma, "must lie in (0, 1]")
         require(0 <= self.gae_lambda <= 1, "gae_lambda", self.gae_lambda, "must lie in [0, 1]")
+        bins = self.action_bins
+        require(bins is None or bins >= 2, "action_bins", bins, "at least 2, or null (Gaussian)")
 
 
 @dataclass
@@ -283,7 +288,18 @@ def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
         )
     lr0, lr1 = algo.learning_rate, algo.learning_rate_final
     learning_rate = lr0 if lr1 is None else (lambda remaining: lr1 + (lr0 - lr1) * remaining)
+    policy_kwargs: dict[str, Any] = dict(
+        net_arch=dict(pi=list(algo.policy_net), vf=list(algo.value_net)),
+        activation_fn=nn.ReLU if algo.activation == "relu" else nn.Tanh,
+        log_std_init=algo.log_std_init,
+    )
+    policy: Any = "MlpPolicy"
+    if algo.action_bins is not None:
+        from swarmkit.apps.policies import BinnedPolicy
+
+        policy, policy_kwargs["bins"] = BinnedPolicy, algo.action_bins
     return dict(
+        policy=policy,
         n_steps=algo.n_steps,
         batch_size=algo.batch_size,
         n_epochs=algo.n_epochs,
@@ -296,11 +312,7 @@ def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
         max_grad_norm=algo.max_grad_norm,
         target_kl=algo.target_kl,
         device=algo.device,
-        policy_kwargs=dict(
-            net_arch=dict(pi=list(algo.policy_net), vf=list(algo.value_net)),
-            activation_fn=nn.ReLU if algo.activation == "relu" else nn.Tanh,
-            log_std_init=algo.log_std_init,
-        ),
+        policy_kwargs=policy_kwargs,
     )
 
 
@@ -362,11 +374,12 @@ def start_from(model: Any, venv: Any, init: InitParams, log_std: float) -> Path:
         model.policy.load_state_dict(source.policy.state_dict())
     except RuntimeError:
         raise ConfigError(
-            f"{where}: its networks differ from algo.policy_net and algo.value_net; "
-            "give the run's layer sizes"
+            f"{where}: its networks differ from algo.policy_net, algo.value_net and "
+            "algo.action_bins; give the run's"
         ) from None
-    with torch.no_grad():
-        model.policy.log_std.fill_(log_std)
+    if hasattr(model.policy, "log_std"):
+        with torch.no_grad():
+            model.policy.log_std.fill_(log_std)
     normalizes = hasattr(venv, "obs_rms") and venv.norm_obs
     stats = load_stats(stats_path, venv.venv, where) if stats_path is not None else None
     if normalizes != (stats is not None and stats.norm_obs):
@@ -411,6 +424,12 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
     algo: AlgoParams = make_params(AlgoParams, plain.get("algo", {}), "algo")
     tp: TrainParams = make_params(TrainParams, plain.get("train", {}), "train")
     refuse_held_out(plain)
+    if algo.action_bins is not None and tp.imitation is not None and tp.imitation.loss != "mse":
+        raise ConfigError(
+            f"train.imitation.loss={tp.imitation.loss}: a policy of binned actions "
+            f"(algo.action_bins={algo.action_bins}) fits its histograms by cross-entropy; "
+            "the loss applies to the Gaussian policy (algo.action_bins=null)"
+        )
     set_threads(tp.threads)
 
     start_margin = float(plain.get("env", {}).get("collision_margin", 0))
@@ -446,8 +465,7 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         print(f"resuming {run_dir} from {model_path.name} at {done_steps} steps")
     else:
         model = PPO(
-            "MlpPolicy",
-            venv,
+            env=venv,
             seed=int(plain.get("seed", 0)),
             verbose=0,
             tensorboard_log=str(run_dir / "tb"),

@@ -514,3 +514,25 @@ def test_eval_refuses_a_broken_file_and_a_wrong_pair_of_actors(tmp_path, capsys)
         check_actor({"policy": "p.onnx", "run": "runs/x"}, "eval")
     with pytest.raises(ConfigError, match="exactly one of"):
         check_actor({"policy": "p.onnx", "controller": {"name": "waypoint"}}, "eval")
+
+
+def test_a_policy_of_binned_actions_exports_and_flies_as_sb3_does(tmp_path):
+    """21 bins per action entry: the graph computes the refined mode as SB3 does, and
+    20 episodes end alike either way."""
+    out = run(
+        "train", *TINY, "algo.action_bins=21", "train.record_every=0", "train.threads=1",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("run directory: "))
+    run_dir = Path(line.split(": ", 1)[1])
+    out = run("export", f"run={run_dir}", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    info = json.loads((run_dir / "best" / "model.json").read_text())
+    assert info["output"]["shape"] == ["batch", 4]
+    assert info["parity"]["max_abs_diff"] <= 1e-5
+    sb3 = _metrics(run_dir, {}, 20)
+    ort = _metrics(run_dir, {"policy": "onnx"}, 20)
+    assert sum(sb3["end_reasons"].values()) == 20
+    assert ort["end_reasons"] == sb3["end_reasons"]
+    assert ort["track_fraction"] == pytest.approx(sb3["track_fraction"], abs=1e-4)

@@ -117,31 +117,30 @@ def test_a_prioritized_fit_reweighs_the_samples_it_drew_by_their_new_errors():
     assert (fit.samples.weight[drawn] > 1e-3).all()
 
 
-@pytest.mark.parametrize("loss, want", [("mse", 0.24), ("l1", 0.6)])
-def test_labels_split_two_ways_fit_to_their_mean_or_to_their_median(loss, want):
+@pytest.mark.parametrize(
+    "head, loss, want", [("gaussian", "mse", 0.24), ("gaussian", "l1", 0.6), ("binned", "mse", 0.6)]
+)
+def test_labels_split_two_ways_fit_to_their_mean_or_to_one_of_them(head, loss, want):
     from stable_baselines3 import PPO
 
     from swarmkit.apps.imitation import Regression
+    from swarmkit.apps.policies import BinnedPolicy
 
     env = make_env(["env.n_worlds=2"])
-    model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
+    policy, kwargs = ("MlpPolicy", {}) if head == "gaussian" else (BinnedPolicy, {"bins": 21})
+    model = PPO(policy, env, policy_kwargs={"net_arch": [8], **kwargs}, device="cpu", seed=0)
     params = ImitationParams(
         teacher="waypoint", batch_size=256, buffer=1000, learning_rate=1e-2, loss=loss
     )
     fit = Regression(model.policy, params, None, np.random.default_rng(0))
     D, A = env.observation_space.shape[0], env.action_space.shape[0]
     # One observation, labelled +0.6 in 700 samples and -0.6 in 300: the mean is
-    # 0.7 * 0.6 - 0.3 * 0.6 = 0.24, the median +0.6.
+    # 0.7 * 0.6 - 0.3 * 0.6 = 0.24; the median, and the histogram's mode, +0.6.
     labels = np.where(np.arange(1000) < 700, 0.6, -0.6).astype(np.float32)
     fit.samples.add(np.zeros((1000, D), np.float32), np.repeat(labels[:, None], A, axis=1))
     fit.fit(updates=400)
     action = model.predict(np.zeros((1, D), np.float32), deterministic=True)[0]
     assert action == pytest.approx(np.full((1, A), want), abs=0.03)
-
-
-def test_an_unknown_regression_loss_is_refused_with_those_allowed():
-    with pytest.raises(ValueError, match="loss='huber': one of mse, l1"):
-        ImitationParams(teacher="planner", loss="huber")
 
 
 def test_the_fit_normalizes_as_vecnormalize_does_in_float32():
@@ -301,10 +300,19 @@ def test_the_anchor_keeps_ppo_near_the_teacher(tmp_path):
             "train.imitation={teacher:waypoint,steps:1024,priority:-1}",
             "train.imitation.priority=-1.0: an exponent >= 0 (0: uniform)",
         ),
+        (
+            "train.imitation={teacher:waypoint,steps:1024,loss:huber}",
+            "train.imitation.loss='huber': one of mse, l1",
+        ),
+        ("algo.action_bins=1", "algo.action_bins=1: at least 2, or null (Gaussian)"),
+        (
+            "algo.action_bins=21 train.imitation={teacher:waypoint,steps:1024,loss:l1}",
+            "train.imitation.loss=l1: a policy of binned actions (algo.action_bins=21) fits",
+        ),
     ],
 )
 def test_a_bad_imitation_is_refused_in_one_line(tmp_path, override, message):
-    out = swarmkit("train", *TINY, override, cwd=tmp_path)
+    out = swarmkit("train", *TINY, *override.split(" "), cwd=tmp_path)
     assert out.returncode == 2, out.stderr[-2000:]
     assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
 
@@ -355,3 +363,18 @@ def test_a_stateless_teacher_labels_every_few_steps_once_it_flies_no_world(tmp_p
     # 1e-3 - 9e-4 * (0.25, 0.5, 0.75, 1).
     rates = [e.value for e in acc.Scalars("imitation/learning_rate")]
     assert rates == pytest.approx([7.75e-4, 5.5e-4, 3.25e-4, 1e-4], rel=1e-6)
+
+
+def test_a_policy_of_binned_actions_imitates_its_teacher_and_goes_on_with_ppo(tmp_path):
+    """The tiny imitation run with 21 bins per action entry: imitated as closely as the
+    Gaussian policy is (under a tenth of the labels' mean square), and PPO's updates
+    after it run on the histograms' log-probabilities."""
+    out = swarmkit("train", *IMITATE, "algo.action_bins=21", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run_dir = _run_dir(out)
+    error, untrained = _error_on_teacher_flights(run_dir / "imitated")
+    assert untrained > 1e-3
+    assert error < 0.1 * untrained, (error, untrained)
+    policy = _policy(run_dir / "final")
+    assert type(policy).__name__ == "BinnedPolicy" and policy.bins == 21
+    assert policy.action_net.out_features == 4 * 21 and not hasattr(policy, "log_std")
