@@ -75,7 +75,12 @@ def test_a_run_started_from_another_goes_on_from_its_actor_and_statistics(tmp_pa
         ),
         (
             ["train.init_from={run:SOURCE}", "algo.policy_net=[16,16]"],
-            "its networks differ from algo.policy_net and algo.value_net",
+            "its networks differ from algo.policy_net, algo.value_net and algo.action_bins",
+        ),
+        (
+            # The source's Gaussian head into a training of binned actions.
+            ["train.init_from={run:SOURCE}", "algo.action_bins=21"],
+            "its networks differ from algo.policy_net, algo.value_net and algo.action_bins",
         ),
         (
             ["train.init_from={run:SOURCE}", "algo.normalize_obs=false"],
