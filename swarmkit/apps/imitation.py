@@ -200,7 +200,10 @@ class Regression:
                 # Cross-entropy onto the two-hot labels; the error of the refined mode
                 # (the action flown) weighs the samples.
                 loss = dist.cross_entropy(target).mean()
-                squared = ((dist.mode().detach() - target) ** 2).mean(dim=1)
+                squared = None
+                if self.samples.weight is not None:
+                    with torch.no_grad():
+                        squared = ((dist.mode() - target) ** 2).mean(dim=1)
             else:
                 error = dist.distribution.mean - target
                 squared = (error**2).mean(dim=1)  # per sample; the priorities' measure
@@ -209,7 +212,8 @@ class Regression:
             loss.backward()
             self.optimizer.step()
             losses.append(loss.item())
-            self.samples.reweigh(idx, squared.detach().cpu().numpy())
+            if squared is not None:
+                self.samples.reweigh(idx, squared.detach().cpu().numpy())
         self.policy.set_training_mode(False)
         return float(np.mean(losses))
 

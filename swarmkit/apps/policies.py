@@ -33,12 +33,15 @@ def bin_centres(bins: int) -> torch.Tensor:
 
 def refined_mode(logits: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
     """(..., K) logits -> (...) the most likely bin's neighbourhood mean: the centres of
-    it and its two neighbours weighted by their probabilities."""
+    it and its two neighbours (one at either end) weighted by their probabilities."""
+    bins = logits.shape[-1]
     best = logits.argmax(dim=-1, keepdim=True)
-    index = torch.arange(logits.shape[-1], device=logits.device)
-    near = (index - best).abs() <= 1
-    weight = torch.exp(logits - logits.max(dim=-1, keepdim=True).values) * near
-    return (weight * centres).sum(dim=-1) / weight.sum(dim=-1)
+    index = best + torch.tensor([-1, 0, 1], device=logits.device)
+    inside = (index >= 0) & (index < bins)
+    index = index.clamp(0, bins - 1)
+    near = logits.gather(-1, index)
+    weight = torch.exp(near - logits.gather(-1, best)) * inside
+    return (weight * centres[index]).sum(dim=-1) / weight.sum(dim=-1)
 
 
 def two_hot(target: torch.Tensor, bins: int) -> torch.Tensor:
@@ -66,24 +69,32 @@ class BinnedDistribution(Distribution):
         return nn.Linear(latent_dim, self.action_dim * self.bins)
 
     def proba_distribution(self, action_logits: torch.Tensor) -> BinnedDistribution:
+        # The logits alone: the deterministic action needs no normalization, and the
+        # log-probabilities are taken when PPO or the fit asks for them.
         self.logits = action_logits.view(-1, self.action_dim, self.bins)
         self.centres = self.centres.to(action_logits.device)
-        self.distribution = torch.distributions.Categorical(logits=self.logits)
         return self
+
+    def log_probs(self) -> torch.Tensor:
+        """(batch, action_dim, bins) log-probabilities of the bins."""
+        return torch.log_softmax(self.logits, dim=-1)
 
     def bin_of(self, actions: torch.Tensor) -> torch.Tensor:
         return torch.round((actions + 1.0) / self.width).long().clamp(0, self.bins - 1)
 
     def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
         # The density of a piecewise-uniform histogram: the bin's probability over its width.
-        per_entry = self.distribution.log_prob(self.bin_of(actions)) - math.log(self.width)
-        return per_entry.sum(dim=1)
+        chosen = self.log_probs().gather(-1, self.bin_of(actions).unsqueeze(-1)).squeeze(-1)
+        return (chosen - math.log(self.width)).sum(dim=1)
 
     def entropy(self) -> torch.Tensor:
-        return (self.distribution.entropy() + math.log(self.width)).sum(dim=1)
+        log_p = self.log_probs()
+        per_entry = -(log_p.exp() * log_p).sum(dim=-1) + math.log(self.width)
+        return per_entry.sum(dim=1)
 
     def sample(self) -> torch.Tensor:
-        centre = self.distribution.sample().float() * self.width - 1.0
+        chosen = torch.distributions.Categorical(logits=self.logits, validate_args=False).sample()
+        centre = chosen.float() * self.width - 1.0
         return centre + (torch.rand_like(centre) - 0.5) * self.width
 
     def mode(self) -> torch.Tensor:
@@ -92,8 +103,7 @@ class BinnedDistribution(Distribution):
     def cross_entropy(self, labels: torch.Tensor) -> torch.Tensor:
         """Per sample, the mean over the action's entries of the cross-entropy of the
         histograms against the two-hot ``labels``."""
-        log_p = torch.log_softmax(self.logits, dim=-1)
-        return -(two_hot(labels, self.bins) * log_p).sum(dim=-1).mean(dim=1)
+        return -(two_hot(labels, self.bins) * self.log_probs()).sum(dim=-1).mean(dim=1)
 
     def actions_from_params(self, action_logits: torch.Tensor, deterministic: bool = False):
         self.proba_distribution(action_logits)
