@@ -1,15 +1,19 @@
 """How long DAgger's regression takes per rollout, and how much of it is normalization.
 
-``python benchmarks/regression_fit.py [--frames 1 4] [--updates 32] [overrides]`` builds
-the env of ``+experiment=generalize`` (with the overrides after it) for each frame count
-(``env.obs_frames``, 5 steps apart), fills a regression buffer with 200k random
+``python benchmarks/regression_fit.py [--frames 1 4] [--bins 0 31] [--updates 32]
+[overrides]`` builds the env of ``+experiment=generalize`` (with the overrides after it)
+for each frame count (``env.obs_frames``, 5 steps apart) and action head (``--bins``: 0
+the Gaussian, else ``algo.action_bins``), fills a regression buffer with 200k random
 observations and labels, and prints, on one torch thread:
 
 - the time to normalize one minibatch with VecNormalize's float64 ``normalize_obs``
   (what the regression did before) and with the float32 torch function it uses now;
-- the time of one fit of ``--updates`` gradient steps, as a rollout of training takes.
+- the time of one fit of ``--updates`` gradient steps, as a rollout of training takes;
+- the time of the deterministic actions of one minibatch (``predict``), as every step
+  of the training's env takes for its agents.
 
-Timings are the mean of 50 repeats (normalization) and of one fit after a warm-up.
+Timings are the mean of 50 repeats (normalization, actions) and of one fit after a
+warm-up.
 """
 
 from __future__ import annotations
@@ -20,13 +24,15 @@ import time
 import numpy as np
 
 
-def time_fit(frames: int, updates: int, overrides: list[str]) -> None:
-    """Print the normalization and fit times for ``frames`` frames."""
+def time_fit(frames: int, bins: int, updates: int, overrides: list[str]) -> None:
+    """Print the normalization, fit and action times for ``frames`` frames and ``bins``
+    bins (0: the Gaussian head)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
     from swarmkit.apps.imitation import Regression
+    from swarmkit.apps.policies import BinnedPolicy
     from swarmkit.apps.train import ImitationParams
     from swarmkit.core.env import make_env
 
@@ -37,7 +43,8 @@ def time_fit(frames: int, updates: int, overrides: list[str]) -> None:
     )
     norm = VecNormalize(env)
     dim = env.observation_space.shape[0]
-    model = PPO("MlpPolicy", norm, policy_kwargs={"net_arch": [128, 128]}, device="cpu")
+    policy, head = ("MlpPolicy", {}) if bins == 0 else (BinnedPolicy, {"bins": bins})
+    model = PPO(policy, norm, policy_kwargs={"net_arch": [128, 128], **head}, device="cpu")
     rng = np.random.default_rng(0)
     fit = Regression(model.policy, ImitationParams(teacher="planner", buffer=n), norm, rng)
     fit.samples.add(
@@ -53,7 +60,8 @@ def time_fit(frames: int, updates: int, overrides: list[str]) -> None:
     def float32() -> None:
         normalize(torch.as_tensor(batch))
 
-    print(f"{frames} frame(s), {dim} inputs, minibatch {fit.batch_size}:")
+    what = "Gaussian" if bins == 0 else f"{bins} bins"
+    print(f"{frames} frame(s), {dim} inputs, {what}, minibatch {fit.batch_size}:")
     for name, fn in (("VecNormalize float64", float64), ("torch float32", float32)):
         fn()
         start = time.perf_counter()
@@ -64,6 +72,11 @@ def time_fit(frames: int, updates: int, overrides: list[str]) -> None:
     start = time.perf_counter()
     fit.fit(updates)
     print(f"  fit of {updates} updates: {time.perf_counter() - start:.2f} s")
+    model.predict(batch, deterministic=True)
+    start = time.perf_counter()
+    for _ in range(50):
+        model.predict(batch, deterministic=True)
+    print(f"  actions of the minibatch: {(time.perf_counter() - start) / 50 * 1e3:.2f} ms")
 
 
 def main() -> None:
@@ -71,12 +84,14 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, nargs="+", default=[1, 4])
+    parser.add_argument("--bins", type=int, nargs="+", default=[0])
     parser.add_argument("--updates", type=int, default=32)
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
     torch.set_num_threads(1)
     for frames in args.frames:
-        time_fit(frames, args.updates, args.overrides)
+        for bins in args.bins:
+            time_fit(frames, bins, args.updates, args.overrides)
 
 
 if __name__ == "__main__":
