@@ -473,29 +473,36 @@ def test_eval_refuses_a_file_for_one_frame_in_an_env_of_two(exported, tmp_path):
     assert line.endswith("env.obs_frames=2 (made for 1)")
 
 
-def test_a_policy_with_a_memory_of_frames_exports_and_flies_as_sb3_does(tmp_path):
-    """Trained on 3 frames 5 steps apart, the file takes 3 x 24 values, says so, and
-    flies 20 episodes as SB3 flies them."""
-    out = run(
-        "train", *TINY, "env.obs_frames=3", "env.obs_frame_every=5", "train.record_every=0",
-        "train.threads=1", cwd=tmp_path,
-    )  # fmt: skip
+def _trained_and_exported(tmp_path: Path, *overrides: str) -> tuple[Path, dict]:
+    """A tiny run trained with ``overrides`` and exported: its directory and model.json."""
+    out = run("train", *TINY, *overrides, "train.record_every=0", "train.threads=1", cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
     line = next(ln for ln in out.stdout.splitlines() if ln.startswith("run directory: "))
     run_dir = Path(line.split(": ", 1)[1])
     out = run("export", f"run={run_dir}", cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
-    info = json.loads((run_dir / "best" / "model.json").read_text())
-    assert info["input"]["shape"] == ["batch", 3 * OBS_DIM]
-    assert info["observation"]["dim"] == OBS_DIM and info["observation"]["blocks"][-1]["stop"] == 24
-    history = info["observation"]["history"]
-    assert (history["count"], history["every_steps"], history["every_s"]) == (3, 5, 0.1)
-    assert info["parity"]["max_abs_diff"] <= 1e-5
+    return run_dir, json.loads((run_dir / "best" / "model.json").read_text())
+
+
+def _flies_alike_either_way(run_dir: Path) -> None:
+    """20 episodes end alike through SB3 and through the file."""
     sb3 = _metrics(run_dir, {}, 20)
     ort = _metrics(run_dir, {"policy": "onnx"}, 20)
     assert sum(sb3["end_reasons"].values()) == 20
     assert ort["end_reasons"] == sb3["end_reasons"]
     assert ort["track_fraction"] == pytest.approx(sb3["track_fraction"], abs=1e-4)
+
+
+def test_a_policy_with_a_memory_of_frames_exports_and_flies_as_sb3_does(tmp_path):
+    """Trained on 3 frames 5 steps apart, the file takes 3 x 24 values, says so, and
+    flies 20 episodes as SB3 flies them."""
+    run_dir, info = _trained_and_exported(tmp_path, "env.obs_frames=3", "env.obs_frame_every=5")
+    assert info["input"]["shape"] == ["batch", 3 * OBS_DIM]
+    assert info["observation"]["dim"] == OBS_DIM and info["observation"]["blocks"][-1]["stop"] == 24
+    history = info["observation"]["history"]
+    assert (history["count"], history["every_steps"], history["every_s"]) == (3, 5, 0.1)
+    assert info["parity"]["max_abs_diff"] <= 1e-5
+    _flies_alike_either_way(run_dir)
 
 
 def test_eval_refuses_a_broken_file_and_a_wrong_pair_of_actors(tmp_path, capsys):
@@ -519,20 +526,7 @@ def test_eval_refuses_a_broken_file_and_a_wrong_pair_of_actors(tmp_path, capsys)
 def test_a_policy_of_binned_actions_exports_and_flies_as_sb3_does(tmp_path):
     """21 bins per action entry: the graph computes the refined mode as SB3 does, and
     20 episodes end alike either way."""
-    out = run(
-        "train", *TINY, "algo.action_bins=21", "train.record_every=0", "train.threads=1",
-        cwd=tmp_path,
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-3000:]
-    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("run directory: "))
-    run_dir = Path(line.split(": ", 1)[1])
-    out = run("export", f"run={run_dir}", cwd=tmp_path)
-    assert out.returncode == 0, out.stderr[-3000:]
-    info = json.loads((run_dir / "best" / "model.json").read_text())
+    run_dir, info = _trained_and_exported(tmp_path, "algo.action_bins=21")
     assert info["output"]["shape"] == ["batch", 4]
     assert info["parity"]["max_abs_diff"] <= 1e-5
-    sb3 = _metrics(run_dir, {}, 20)
-    ort = _metrics(run_dir, {"policy": "onnx"}, 20)
-    assert sum(sb3["end_reasons"].values()) == 20
-    assert ort["end_reasons"] == sb3["end_reasons"]
-    assert ort["track_fraction"] == pytest.approx(sb3["track_fraction"], abs=1e-4)
+    _flies_alike_either_way(run_dir)
