@@ -41,8 +41,8 @@ class AlgoParams:
     max_grad_norm: float = 0.5  # gradient clipping
     target_kl: float | None = None  # stop an update's epochs early past this KL
     log_std_init: float = -1.0  # initial log std of the Gaussian policy
-    # Each action entry a histogram over this many equal bins of [-1, 1] instead of a
-    # Gaussian (swarmkit.apps.policies); null: the Gaussian.
+    # Each action entry a histogram over this many bins, centred from -1 to 1, instead of
+    # a Gaussian (swarmkit.apps.policies); null: the Gaussian.
     action_bins: int | None = None
     normalize_obs: bool = True  # running mean/std normalization of observations
     normalize_reward: bool = True  # running normalization of returns
