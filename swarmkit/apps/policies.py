@@ -94,7 +94,7 @@ class BinnedDistribution(Distribution):
 
     def sample(self) -> torch.Tensor:
         chosen = torch.distributions.Categorical(logits=self.logits, validate_args=False).sample()
-        centre = chosen.float() * self.width - 1.0
+        centre = self.centres[chosen]
         return centre + (torch.rand_like(centre) - 0.5) * self.width
 
     def mode(self) -> torch.Tensor:
