@@ -8,3 +8,4 @@ neighbour_velocity: false  # also observe v_j - v of the listed others (world fr
 pad_distance: 50.0         # m, a missing column is a point this far straight ahead
 neighbour_noise_std: 0.0   # m, std of Gaussian noise on each p_j - p (0 = off)
 waypoint_range: null       # m, the observed waypoint vector shortened to this length, direction kept (null: whole)
+frame: world               # world | heading: every relative vector turned about the vertical with the body's yaw (heading: the same observation however the world is turned)

@@ -16,3 +16,4 @@ neighbour_velocity: false  # also observe v_j - v of the listed others (world fr
 range_noise_std: 0.0       # m, std of Gaussian noise on each return (0 = off)
 neighbour_noise_std: 0.0   # m, std of Gaussian noise on each p_j - p (0 = off)
 waypoint_range: null       # m, the observed waypoint vector shortened to this length, direction kept (null: whole)
+frame: world               # world | heading: every relative vector turned about the vertical with the body's yaw (heading: the same observation however the world is turned)

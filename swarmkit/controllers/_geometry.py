@@ -48,6 +48,12 @@ class Onboard:
         self.env = env
         self.sensor = env.sensor
         self.layout = self.sensor.layout
+        frame = getattr(self.sensor.params, "frame", "world")
+        if frame != "world":
+            raise ConfigError(
+                f"controller: sensor.frame={frame}; the swarm controllers read world-frame "
+                "observations (their yaw from the rotation block): use sensor.frame=world"
+            )
         self.n_worlds, self.n_agents = env.n_worlds, env.n_agents
         self.column_radius = float(column_radius)
         for block in ("velocity", "rotation", "neighbours"):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 from swarmkit.core.dynamics import yaw_of  # noqa: F401  (the sensors read it from here)
 from swarmkit.core.sensor import NO_NOISE3, NO_NOISE4, Component, Sensor
@@ -117,3 +118,62 @@ def neighbour_velocities(observed: bool, k_neighbours: int) -> tuple[Component, 
 def neighbour_count(n_neighbours: int | None, n_agents: int) -> int:
     """The neighbours an observation holds: ``n_neighbours``, or every other agent."""
     return n_agents - 1 if n_neighbours is None else int(n_neighbours)
+
+
+# -- frames ---------------------------------------------------------------------------
+
+FRAMES = ("world", "heading")
+
+
+def heading_pairs(components: tuple[Component, ...]) -> np.ndarray:
+    """Offsets of the (x, y) of every relative world-frame vector among ``components``:
+    each 3-vector of a block, each point of a 2-D block (``sector_points``, ``columns``).
+    An absolute ``position`` stays in the world frame."""
+    offsets, start = [], 0
+    for c in components:
+        if c.frame == "world" and c.name != "position":
+            step = 2 if c.name in ("sector_points", "columns") else 3
+            offsets.extend(range(start, start + c.size, step))
+        start += c.size
+    return np.asarray(offsets, dtype=np.int64)
+
+
+def in_frame(components: tuple[Component, ...], frame: str) -> tuple[Component, ...]:
+    """``components`` as observed in ``frame``: the relative world-frame blocks
+    relabelled, and the rotation relative to the heading frame."""
+    if frame == "world":
+        return components
+    relabel = {"world": "heading", "body->world": "body->heading"}
+    return tuple(
+        c if c.name == "position" else c._replace(frame=relabel.get(c.frame, c.frame))
+        for c in components
+    )
+
+
+@nb.njit(cache=True, parallel=True)
+def rotate_into_heading(out, rot, pairs):
+    """Turn each agent's observation ``out`` (W, A, D) about the vertical into its heading
+    frame: x along the body's forward axis projected on the horizontal plane, z up.
+
+    The yaw is read from the observation's own rotation block at ``rot`` (R body->world,
+    row-major: yaw = atan2(R10, R00)); rows 0 and 1 of that block and the (x, y) at each
+    offset in ``pairs`` are rotated by -yaw, z entries kept. The rotation block then holds
+    roll and pitch alone (its R10 is 0), and a swarm's observation is the same however
+    its world is turned about the vertical.
+    """
+    n_worlds, n_agents = out.shape[0], out.shape[1]
+    for w in nb.prange(n_worlds):
+        for a in range(n_agents):
+            o = out[w, a]
+            r00, r10 = np.float64(o[rot]), np.float64(o[rot + 3])
+            norm = math.sqrt(r00 * r00 + r10 * r10)
+            c, s = (r00 / norm, r10 / norm) if norm > 1e-9 else (1.0, 0.0)
+            for col in range(3):
+                x, y = np.float64(o[rot + col]), np.float64(o[rot + 3 + col])
+                o[rot + col] = c * x + s * y
+                o[rot + 3 + col] = c * y - s * x
+            for k in range(pairs.shape[0]):
+                i = pairs[k]
+                x, y = np.float64(o[i]), np.float64(o[i + 1])
+                o[i] = c * x + s * y
+                o[i + 1] = c * y - s * x

@@ -19,8 +19,12 @@ from swarmkit.core.registry import SENSORS
 from swarmkit.core.sensor import Component, Sensor
 from swarmkit.core.world import World
 from swarmkit.sensors.base import (
+    FRAMES,
+    heading_pairs,
+    in_frame,
     neighbour_count,
     neighbour_velocities,
+    rotate_into_heading,
     write_neighbours,
     write_rotation,
     write_waypoint,
@@ -55,8 +59,12 @@ class FullState(Sensor):
         # (null: the whole vector): a policy trained on short segments then sees a far
         # waypoint as one at the longest distance it knows.
         waypoint_range: float | None = None
+        # -, the frame of every relative vector of the observation: world, or heading
+        # (turned about the vertical with the body's yaw; the position stays absolute)
+        frame: Literal["world", "heading"] = "world"
 
         def __post_init__(self) -> None:
+            require(self.frame in FRAMES, "frame", self.frame, "allowed: " + ", ".join(FRAMES))
             r = self.waypoint_range
             require(r is None or r > 0.0, "waypoint_range", r, "must be > 0 m, or null: no limit")
             k = self.n_neighbours
@@ -89,6 +97,8 @@ class FullState(Sensor):
             *neighbour_velocities(params.neighbour_velocity, self.k_neighbours),
             Component("columns", 2 * m, "world", "m"),  # column centre xy - p xy
         )
+        self._pairs = heading_pairs(self.components)
+        self.components = in_frame(self.components, params.frame)
         self.obs_dim = sum(c.size for c in self.components)
 
     def check_world(self, world: World) -> None:
@@ -145,6 +155,8 @@ class FullState(Sensor):
             out,
             np.inf if p.waypoint_range is None else float(p.waypoint_range),
         )
+        if p.frame == "heading":
+            rotate_into_heading(out, self.layout["rotation"].start, self._pairs)
 
 
 @dataclass(frozen=True)

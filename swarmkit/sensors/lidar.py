@@ -31,8 +31,12 @@ from swarmkit.core.world import (
     prefetch_ahead,
 )
 from swarmkit.sensors.base import (
+    FRAMES,
+    heading_pairs,
+    in_frame,
     neighbour_count,
     neighbour_velocities,
+    rotate_into_heading,
     write_neighbours,
     write_rotation,
     write_waypoint,
@@ -109,8 +113,12 @@ class Lidar(Sensor):
         # (null: the whole vector): a policy trained on short segments then sees a far
         # waypoint as one at the longest distance it knows.
         waypoint_range: float | None = None
+        # -, the frame of every vector of the observation: world, or heading (turned
+        # about the vertical with the body's yaw; sensors.base.rotate_into_heading)
+        frame: Literal["world", "heading"] = "world"
 
         def __post_init__(self) -> None:
+            require(self.frame in FRAMES, "frame", self.frame, "allowed: " + ", ".join(FRAMES))
             r = self.waypoint_range
             require(r is None or r > 0.0, "waypoint_range", r, "must be > 0 m, or null: no limit")
             k = self.n_neighbours
@@ -184,6 +192,8 @@ class Lidar(Sensor):
             if params.sector_obs == "range"
             else Component("sector_points", 2 * m, "world", "m"),
         )
+        self._pairs = heading_pairs(self.components)
+        self.components = in_frame(self.components, params.frame)
         self.obs_dim = sum(c.size for c in self.components)
         self._cos, self._sin = _ray_table(params.n_rays)
         self._allocate(0)
@@ -296,6 +306,8 @@ class Lidar(Sensor):
             self.sector_points,
             np.inf if p.waypoint_range is None else float(p.waypoint_range),
         )
+        if p.frame == "heading":
+            rotate_into_heading(out, self.layout["rotation"].start, self._pairs)
 
     def _scan(
         self, world, columns, layout, state, full, scan, max_radius=None, packed=None

@@ -559,3 +559,65 @@ def test_diverged_positions_do_not_hang_a_ray(one_column, tracer):
     scan = cast_rays(one_column, [[np.nan, 0, 1.5], [0, 0, np.inf]], [0.0, 0.0], tracer=tracer)
     assert np.isnan(scan[0]).all()
     np.testing.assert_array_equal(scan[1], 10.0)
+
+
+def _turned(points: np.ndarray, angle: float) -> np.ndarray:
+    """``points`` (..., 3 or more) turned by ``angle`` about the vertical through the origin."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.array(points, dtype=np.float64)
+    out[..., 0] = c * points[..., 0] - s * points[..., 1]
+    out[..., 1] = s * points[..., 0] + c * points[..., 1]
+    return out
+
+
+def test_heading_frame_reads_the_world_as_the_body_faces_it(one_column):
+    # Agent 0 at the origin faces +y (yaw 90 deg) and flies +y at 1 m/s; its waypoint
+    # lies 4 m along +y and agent 1 2 m along -x. In its heading frame (x forward, y
+    # left): 1 m/s forward, the waypoint 4 m ahead, agent 1 2 m to the left, (0, 2).
+    params = {"frame": "heading", "sector_obs": "point", "neighbour_velocity": True}
+    sensor = SENSORS.build("lidar", params, "sensor", world=one_column, n_agents=2)
+    state = make_state([[[0.0, 0.0, 1.5], [-2.0, 0.0, 1.5]]], np.pi / 2, [[[0, 1, 0], [0, 0, 0]]])
+    wp = np.array([[[0.0, 4.0, 1.5], [0.0, 4.0, 1.5]]])
+    obs = observe(sensor, state, wp)
+    lay = sensor.layout
+    np.testing.assert_allclose(obs[0, 0, lay["velocity"]], [1.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(obs[0, 0, lay["rotation"]], np.eye(3).reshape(-1), atol=1e-6)
+    np.testing.assert_allclose(obs[0, 0, lay["waypoint"]], [4.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(obs[0, 0, lay["neighbours"]], [0.0, 2.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(obs[0, 0, lay["neighbour_velocities"]], [-1.0, 0.0, 0.0], atol=1e-6)
+    # The column at (3, 0), world frame, is 2.8 m to the agent's right: (0, -2.8).
+    xy = obs[0, 0, lay["sector_points"]].reshape(6, 2)
+    np.testing.assert_allclose(xy[4], [0.0, -2.8], atol=TOL)
+    # The reward's points stay in the world frame.
+    np.testing.assert_allclose(sensor.sector_points[0, 0, 4, :2], [2.8, 0.0], atol=TOL)
+    assert [c.frame for c in sensor.components] == [
+        "heading", "body->heading", "heading", "heading", "heading", "heading",
+    ]  # fmt: skip
+    with pytest.raises(ConfigError, match=r"sensor\.frame='body': expected one of 'world', 'h"):
+        SENSORS.build("lidar", {"frame": "body"}, "sensor", world=one_column, n_agents=2)
+
+
+def test_heading_frame_is_the_same_however_the_world_is_turned():
+    # A swarm of three among four columns, and the same swarm and columns turned 0.7 rad
+    # about the vertical: the world-frame observations differ, the heading-frame ones
+    # agree to float32 precision.
+    columns = np.array([column(2.0, 0.5), column(-1.0, 3.0), column(0.5, -2.5), column(4.0, 4.0)])
+    p = np.array([[[0.0, 0.0, 1.5], [1.0, -1.0, 1.4], [-1.5, 0.5, 1.6]]])
+    v = np.array([[[0.8, 0.3, 0.1], [0.0, 1.0, 0.0], [-0.5, 0.2, 0.0]]])
+    yaw = np.array([[0.2, -1.0, 2.5]])
+    wp = np.broadcast_to([3.0, 3.0, 1.5], (1, 3, 3)).copy()
+    angle = 0.7
+    turned_columns = columns.copy()
+    turned_columns[:, :2] = _turned(columns[:, :3], angle)[:, :2]
+    worlds = [column_world(columns), column_world(turned_columns)]
+    states = [make_state(p, yaw, v), make_state(_turned(p, angle), yaw + angle, _turned(v, angle))]
+    wps = [wp, _turned(wp, angle)]
+    obs = {}
+    for frame in ("world", "heading"):
+        for k in range(2):
+            params = {"frame": frame, "sector_obs": "point", "neighbour_velocity": True,
+                      "n_sectors": 12, "tracer": "columns"}  # fmt: skip
+            sensor = SENSORS.build("lidar", params, "sensor", world=worlds[k], n_agents=3)
+            obs[frame, k] = observe(sensor, states[k], wps[k])
+    assert np.abs(obs["world", 0] - obs["world", 1]).max() > 0.5
+    np.testing.assert_allclose(obs["heading", 0], obs["heading", 1], atol=2e-5)
