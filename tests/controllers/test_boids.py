@@ -102,6 +102,15 @@ def test_an_uninformed_agent_accelerates_toward_its_informed_neighbours():
 LIDAR = ["sensor=lidar", "reward.obstacle_avoidance.variant=lidar"]
 
 
+@pytest.mark.parametrize("name", ["boids", "pacnav"])
+def test_heading_frame_observations_are_refused_in_one_line(name):
+    # The swarm controllers take their yaw from the rotation block, which the heading
+    # frame turns to zero: they would steer in the wrong frame.
+    env = swarmkit.make_env([*EMPTY, "env.n_worlds=1", "env.n_agents=2", "sensor.frame=heading"])
+    with pytest.raises(ConfigError, match=r"sensor\.frame=heading.*use sensor\.frame=world"):
+        CONTROLLERS.build(name, {}, "controller", env=env)
+
+
 def test_a_bad_parameter_is_refused_at_construction_with_its_name():
     env, _ = hand_made_env(2)
     with pytest.raises(ConfigError, match="controller.contact_distance=2.0"):

@@ -139,6 +139,31 @@ def test_layout_block_by_block(world):
             np.testing.assert_allclose(obs[w, a, lay["velocity"]], state[w, a, 3:6])
 
 
+def test_heading_frame_turns_every_relative_vector_with_the_yaw(world):
+    # Agent 1 of world 0 faces +y (yaw 90 deg): what lies along world +x is on its right,
+    # (x, y) -> (y, -x); agent 0 faces +x and reads the world frame itself. The absolute
+    # position stays in the world frame.
+    state, waypoint, informed = swarm()
+    plain = observe(SENSORS.build("full_state", {}, "sensor", world=world, n_agents=3),
+                    state, waypoint, informed)  # fmt: skip
+    sensor = SENSORS.build("full_state", {"frame": "heading"}, "sensor", world=world, n_agents=3)
+    obs = observe(sensor, state, waypoint, informed)
+    lay = sensor.layout
+    np.testing.assert_array_equal(obs[0, 0], plain[0, 0])
+    o, w = obs[0, 1], plain[0, 1]
+    np.testing.assert_array_equal(o[lay["position"]], [3.0, 1.0, 1.5])
+    np.testing.assert_allclose(o[lay["velocity"]], [0.5, 0.0, 0.1], atol=1e-7)
+    np.testing.assert_allclose(o[lay["waypoint"]], [0.0, -2.0, 0.0], atol=1e-7)
+    np.testing.assert_allclose(o[lay["rotation"]], np.eye(3).reshape(-1), atol=1e-7)
+    for name, size in (("neighbours", 3), ("columns", 2)):
+        turned = w[lay[name]].reshape(-1, size).copy()
+        turned[:, [0, 1]] = turned[:, [1, 0]] * [1.0, -1.0]
+        np.testing.assert_allclose(o[lay[name]], turned.reshape(-1), atol=1e-6)
+    assert [(c.name, c.frame) for c in sensor.components][:3] == [
+        ("position", "world"), ("velocity", "heading"), ("rotation", "body->heading"),
+    ]  # fmt: skip
+
+
 def test_rotation_matrix_follows_the_quaternion(world):
     state, waypoint, informed = swarm()
     obs = observe(FullState(FullState.Params(), world=world, n_agents=3), state, waypoint, informed)
