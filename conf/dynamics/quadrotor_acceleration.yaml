@@ -7,3 +7,4 @@ defaults:
   - _self_
 name: quadrotor_acceleration
 acceleration_max: 5.0  # m/s^2, world-frame acceleration per axis at action +-1
+frame: world           # world | heading: a[0:2] in the heading frame (turned about the vertical with the body's yaw), as a sensor.frame=heading observation is

@@ -312,7 +312,7 @@ def action_semantics(dynamics: Any) -> dict[str, Any]:
                         "index": k,
                         "name": f"acceleration_{axis}",
                         "unit": "m/s^2",
-                        "frame": "world",
+                        "frame": "world" if k == 2 else p.frame,
                         "maps_to": f"a[{k}] * acceleration_max (gravity excluded)",
                         "scale": float(p.acceleration_max),
                     }

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numba as nb
 import numpy as np
@@ -728,9 +728,13 @@ class QuadrotorAccelerationParams(QuadrotorParams):
     """:class:`QuadrotorParams` and the range of the commanded acceleration."""
 
     acceleration_max: float = 5.0  # m/s^2, world-frame acceleration per axis at action +-1
+    # -, the frame of a[0:2]: world, or heading (turned about the vertical with the
+    # body's yaw: x forward, y left), the frame of a heading-frame sensor
+    frame: Literal["world", "heading"] = "world"
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        require(self.frame in ("world", "heading"), "frame", self.frame, "allowed: world, heading")
         require(
             self.acceleration_max > 0.0,
             "acceleration_max",
@@ -740,14 +744,21 @@ class QuadrotorAccelerationParams(QuadrotorParams):
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
-def _geometric_kernel(state, action, acc_max, gravity, mass, f_max, tilt_max, gain, rate_max, out):
+def _geometric_kernel(
+    state, action, acc_max, gravity, mass, f_max, tilt_max, gain, rate_max, heading, out
+):  # fmt: skip
     """Acceleration commands -> thrust and body-rate actions, one agent per row: what
     :meth:`Quadrotor.acceleration_to_action` gives at the current heading, the yaw rate
-    passed through."""
+    passed through. With ``heading`` the command's x, y are in the heading frame and are
+    turned into the world frame by the body's yaw first."""
     tan_tilt = math.tan(tilt_max)
     for i in nb.prange(state.shape[0]):
         ax = action[i, 0] * acc_max
         ay = action[i, 1] * acc_max
+        if heading:
+            psi = yaw_of(state[i, 6], state[i, 7], state[i, 8], state[i, 9])
+            c, s = math.cos(psi), math.sin(psi)
+            ax, ay = c * ax - s * ay, s * ax + c * ay
         az = max(action[i, 2] * acc_max + gravity, 0.1 * gravity)
         horizontal = math.sqrt(ax * ax + ay * ay)
         limit = az * tan_tilt
@@ -784,7 +795,9 @@ class QuadrotorAcceleration(Quadrotor):
     """The quadrotor of :class:`Quadrotor` flown by world-frame acceleration commands.
 
     Action (4,) in [-1, 1]: a[0:3] * acceleration_max -> desired acceleration, world
-    frame, gravity excluded, m/s^2; a[3] * body_rate_max[2] -> yaw rate, rad/s. Onboard,
+    frame (or, with ``frame: heading``, its x and y in the heading frame: turned about
+    the vertical with the body's yaw), gravity excluded, m/s^2; a[3] * body_rate_max[2]
+    -> yaw rate, rad/s. Onboard,
     at each control step, the vehicle's geometric layer (the one the scripted
     controllers fly through, :meth:`Quadrotor.acceleration_to_action`: thrust along the
     body z for the acceleration plus gravity, tilt within ``tilt_max``, attitude error
@@ -808,7 +821,7 @@ class QuadrotorAcceleration(Quadrotor):
         _geometric_kernel(
             state, np.ascontiguousarray(action, dtype=np.float64), float(p.acceleration_max),
             float(p.gravity), float(p.mass), float(p.f_max), float(p.tilt_max),
-            float(p.attitude_gain), self._rate_max, self._rates,
+            float(p.attitude_gain), self._rate_max, p.frame == "heading", self._rates,
         )  # fmt: skip
         return self._rates
 
@@ -822,8 +835,8 @@ class QuadrotorAcceleration(Quadrotor):
     def acceleration_to_action(
         self, state: np.ndarray, acc_des: np.ndarray, yaw_des: np.ndarray
     ) -> np.ndarray:
-        """The acceleration itself over ``acceleration_max``, and a yaw rate of
-        ``attitude_gain`` per rad of heading error."""
+        """The acceleration itself over ``acceleration_max`` (in the heading frame when
+        the commands are), and a yaw rate of ``attitude_gain`` per rad of heading error."""
         p = self.params
         x = np.asarray(state, dtype=np.float64).reshape(-1, self.state_dim)
         n = x.shape[0]
@@ -833,5 +846,9 @@ class QuadrotorAcceleration(Quadrotor):
         error = np.angle(np.exp(1j * (yaw_des - yaw)))  # wrapped to (-pi, pi]
         out = np.empty((n, 4))
         out[:, 0:3] = acc / p.acceleration_max
+        if p.frame == "heading":
+            c, s = np.cos(yaw), np.sin(yaw)
+            ax, ay = out[:, 0].copy(), out[:, 1].copy()
+            out[:, 0], out[:, 1] = c * ax + s * ay, c * ay - s * ax
         out[:, 3] = p.attitude_gain * error / self._rate_max[2]
         return np.clip(out, -1.0, 1.0)

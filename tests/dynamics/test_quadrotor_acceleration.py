@@ -77,6 +77,35 @@ def test_acceleration_to_action_scales_and_turns_heading_error_into_yaw_rate():
     assert action[0, 3] == pytest.approx(8.0 * (2 * np.pi - 6.0) / 3.0, abs=1e-9)
 
 
+def test_heading_frame_commands_are_turned_with_the_yaw():
+    # At yaw 90 deg, "forward" (1, 0) in the heading frame is world +y: the body-rate
+    # action equals the world-frame layer's for (0, 1); and acceleration_to_action gives
+    # back the heading-frame command for a world acceleration, for 1000 random attitudes.
+    heading, world = build(frame="heading"), build()
+    s = heading.initial_state(np.zeros((1, 3)), np.array([np.pi / 2]))
+    np.testing.assert_allclose(
+        heading.body_rate_action(s, np.array([[0.4, 0.0, 0.1, 0.0]])),
+        world.body_rate_action(s, np.array([[0.0, 0.4, 0.1, 0.0]])),
+        atol=1e-12,
+    )
+    action = heading.acceleration_to_action(s, np.array([[0.0, 2.0, 0.5]]), np.array([np.pi / 2]))
+    np.testing.assert_allclose(action, [[0.4, 0.0, 0.1, 0.0]], atol=1e-12)
+    rng = np.random.default_rng(1)
+    state = np.zeros((1000, 23))
+    q = rng.normal(size=(1000, 4))
+    q[:, 0] += 2.0
+    state[:, 6:10] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    acc = rng.uniform(-3.0, 3.0, (1000, 3))
+    yaw = rng.uniform(-np.pi, np.pi, 1000)
+    np.testing.assert_allclose(
+        heading.body_rate_action(state, heading.acceleration_to_action(state, acc, yaw))[:, :3],
+        world.body_rate_action(state, world.acceleration_to_action(state, acc, yaw))[:, :3],
+        atol=1e-9,
+    )
+    with pytest.raises(ConfigError, match=r"dynamics\.frame='body'"):
+        build(frame="body")
+
+
 def test_a_bad_acceleration_range_is_refused():
     with pytest.raises(ConfigError, match=r"dynamics\.acceleration_max=0"):
         build(acceleration_max=0)
