@@ -25,7 +25,9 @@ class Component(NamedTuple):
 
     name: str
     size: int
-    frame: str  # "world", "body", "body->world" (a rotation) or "-" (scalars, e.g. ranges)
+    # "world", "heading" (world turned with the body's yaw), "body", a rotation
+    # ("body->world", "body->heading") or "-" (scalars, e.g. ranges)
+    frame: str
     unit: str
 
 
