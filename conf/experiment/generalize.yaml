@@ -26,6 +26,7 @@ sensor:
   n_neighbours: 3        # the three nearest others: a fixed size that larger swarms keep
   neighbour_velocity: true  # and their velocities: agent contacts fell from 2-9 to 0-2 of 32 episodes
   waypoint_range: 8.0    # m, a farther waypoint is seen 8 m away, the longest segment trained on
+  frame: heading         # every vector turned with the body's yaw: selection 91 and 92% (seeds 0, 1) against 68 to 78% in the world frame
 reward:
   obstacle_avoidance:
     variant: lidar       # eq. 4.8: closest LiDAR point of each sector

@@ -113,12 +113,12 @@ def test_a_run_flies_every_case_with_the_sensor_it_trained_with(tmp_path):
     from swarmkit.core.config import compose
     from swarmkit.core.env import to_plain
 
-    # A `generalize` run made before its experiment gave 12 sectors and a waypoint range:
-    # its record says 6 sectors and has no waypoint_range at all.
+    # A `generalize` run made before its experiment gave 12 sectors, a waypoint range and
+    # the heading frame: its record says 6 sectors and has no waypoint_range or frame.
     run = ["+experiment=generalize", "seed=1"]
     config = to_plain(compose(run))
     config["sensor"]["n_sectors"] = 6
-    del config["sensor"]["waypoint_range"]
+    del config["sensor"]["waypoint_range"], config["sensor"]["frame"]
     # Nor had the env a memory of frames: a run without the setting flies its default, 1.
     del config["env"]["obs_frames"], config["env"]["obs_frame_every"]
     (tmp_path / ".hydra").mkdir()
@@ -131,6 +131,8 @@ def test_a_run_flies_every_case_with_the_sensor_it_trained_with(tmp_path):
     assert flown["sensor"]["n_sectors"] == 6 and "waypoint_range" not in flown["sensor"]
     assert "sensor.n_sectors (today 12, trained 6)" in drift
     assert "sensor.waypoint_range (today 8.0, trained without it)" in drift
+    assert "frame" not in flown["sensor"]  # the sensor's default: the world frame
+    assert "sensor.frame (today 'heading', trained without it)" in drift
     assert "obs_frame" not in drift  # today's files give the default the run flies
     assert flown["world"]["n_columns"] == 100  # the case's world, as for every flyer
     # A typed override is the user's: it flies, and no note names it.
