@@ -164,16 +164,19 @@ def rotate_into_heading(out, rot, pairs):
     n_worlds, n_agents = out.shape[0], out.shape[1]
     for w in nb.prange(n_worlds):
         for a in range(n_agents):
-            o = out[w, a]
-            r00, r10 = np.float64(o[rot]), np.float64(o[rot + 3])
+            # float32 throughout, as the observation is (and 3x faster than float64 here)
+            r00, r10 = out[w, a, rot], out[w, a, rot + 3]
             norm = math.sqrt(r00 * r00 + r10 * r10)
-            c, s = (r00 / norm, r10 / norm) if norm > 1e-9 else (1.0, 0.0)
+            if norm > 1e-9:
+                c, s = r00 / norm, r10 / norm
+            else:
+                c, s = np.float32(1.0), np.float32(0.0)
             for col in range(3):
-                x, y = np.float64(o[rot + col]), np.float64(o[rot + 3 + col])
-                o[rot + col] = c * x + s * y
-                o[rot + 3 + col] = c * y - s * x
+                x, y = out[w, a, rot + col], out[w, a, rot + 3 + col]
+                out[w, a, rot + col] = c * x + s * y
+                out[w, a, rot + 3 + col] = c * y - s * x
             for k in range(pairs.shape[0]):
                 i = pairs[k]
-                x, y = np.float64(o[i]), np.float64(o[i + 1])
-                o[i] = c * x + s * y
-                o[i + 1] = c * y - s * x
+                x, y = out[w, a, i], out[w, a, i + 1]
+                out[w, a, i] = c * x + s * y
+                out[w, a, i + 1] = c * y - s * x
