@@ -81,9 +81,10 @@ def test_narrow_gaps_cost_more_per_metre_and_blocked_cells_cost_the_most():
     assert field[40, 0] == pytest.approx(4.0 * BLOCKED_COST, abs=1e-6)
 
 
+# The world frame: boids reads its yaw from the observation's rotation block.
 DENSE = [
     "+experiment=generalize", "world.layout_seed=0", "env.n_worlds=16", "seed=0",
-    "train.imitation=null",
+    "train.imitation=null", "sensor.frame=world",
 ]  # fmt: skip
 
 
