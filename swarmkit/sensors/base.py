@@ -164,7 +164,7 @@ def rotate_into_heading(out, rot, pairs):
     n_worlds, n_agents = out.shape[0], out.shape[1]
     for w in nb.prange(n_worlds):
         for a in range(n_agents):
-            # float32 throughout, as the observation is (and 3x faster than float64 here)
+            # float32 throughout, as the observation is
             r00, r10 = out[w, a, rot], out[w, a, rot + 3]
             norm = math.sqrt(r00 * r00 + r10 * r10)
             if norm > 1e-9:
