@@ -125,29 +125,41 @@ def neighbour_count(n_neighbours: int | None, n_agents: int) -> int:
 FRAMES = ("world", "heading")
 
 
-def heading_pairs(components: tuple[Component, ...]) -> np.ndarray:
-    """Offsets of the (x, y) of every relative world-frame vector among ``components``:
-    each 3-vector of a block, each point of a 2-D block (``sector_points``, ``columns``).
-    An absolute ``position`` stays in the world frame."""
-    offsets, start = [], 0
-    for c in components:
-        if c.frame == "world" and c.name != "position":
-            step = 2 if c.name in ("sector_points", "columns") else 3
-            offsets.extend(range(start, start + c.size, step))
-        start += c.size
-    return np.asarray(offsets, dtype=np.int64)
+class ObservationFrame:
+    """The frame a sensor's observation is written in, and the pass that puts it there.
 
+    Built from the sensor's world-frame ``components`` and its ``frame`` param:
+    ``components`` is what the observation holds in that frame (relative world-frame
+    blocks relabelled ``heading``, the rotation ``body->heading``), and :meth:`apply`
+    turns a filled observation from the world frame into it (nothing in the world
+    frame). Rotated: the (x, y) of each 3-vector of a relative world-frame block and of
+    each point of a 2-D one (``sector_points``, ``columns``); an absolute ``position``
+    stays in the world frame.
+    """
 
-def in_frame(components: tuple[Component, ...], frame: str) -> tuple[Component, ...]:
-    """``components`` as observed in ``frame``: the relative world-frame blocks
-    relabelled, and the rotation relative to the heading frame."""
-    if frame == "world":
-        return components
-    relabel = {"world": "heading", "body->world": "body->heading"}
-    return tuple(
-        c if c.name == "position" else c._replace(frame=relabel.get(c.frame, c.frame))
-        for c in components
-    )
+    def __init__(self, components: tuple[Component, ...], frame: str) -> None:
+        self.frame = frame
+        offsets, start, rot = [], 0, -1
+        for c in components:
+            if c.name == "rotation":
+                rot = start
+            elif c.frame == "world" and c.name != "position":
+                step = 2 if c.name in ("sector_points", "columns") else 3
+                offsets.extend(range(start, start + c.size, step))
+            start += c.size
+        self.rotation, self.pairs = rot, np.asarray(offsets, dtype=np.int64)
+        self.components = components
+        if frame != "world":
+            relabel = {"world": "heading", "body->world": "body->heading"}
+            self.components = tuple(
+                c if c.name == "position" else c._replace(frame=relabel.get(c.frame, c.frame))
+                for c in components
+            )
+
+    def apply(self, out: np.ndarray) -> None:
+        """Turn the observation ``out`` (W, A, D), filled in the world frame, into this frame."""
+        if self.frame == "heading":
+            rotate_into_heading(out, self.rotation, self.pairs)
 
 
 @nb.njit(cache=True, parallel=True)

@@ -20,11 +20,9 @@ from swarmkit.core.sensor import Component, Sensor
 from swarmkit.core.world import World
 from swarmkit.sensors.base import (
     FRAMES,
-    heading_pairs,
-    in_frame,
+    ObservationFrame,
     neighbour_count,
     neighbour_velocities,
-    rotate_into_heading,
     write_neighbours,
     write_rotation,
     write_waypoint,
@@ -97,8 +95,8 @@ class FullState(Sensor):
             *neighbour_velocities(params.neighbour_velocity, self.k_neighbours),
             Component("columns", 2 * m, "world", "m"),  # column centre xy - p xy
         )
-        self._pairs = heading_pairs(self.components)
-        self.components = in_frame(self.components, params.frame)
+        self._frame = ObservationFrame(self.components, params.frame)
+        self.components = self._frame.components
         self.obs_dim = sum(c.size for c in self.components)
 
     def check_world(self, world: World) -> None:
@@ -155,8 +153,7 @@ class FullState(Sensor):
             out,
             np.inf if p.waypoint_range is None else float(p.waypoint_range),
         )
-        if p.frame == "heading":
-            rotate_into_heading(out, self.layout["rotation"].start, self._pairs)
+        self._frame.apply(out)
 
 
 @dataclass(frozen=True)

@@ -32,11 +32,9 @@ from swarmkit.core.world import (
 )
 from swarmkit.sensors.base import (
     FRAMES,
-    heading_pairs,
-    in_frame,
+    ObservationFrame,
     neighbour_count,
     neighbour_velocities,
-    rotate_into_heading,
     write_neighbours,
     write_rotation,
     write_waypoint,
@@ -192,8 +190,8 @@ class Lidar(Sensor):
             if params.sector_obs == "range"
             else Component("sector_points", 2 * m, "world", "m"),
         )
-        self._pairs = heading_pairs(self.components)
-        self.components = in_frame(self.components, params.frame)
+        self._frame = ObservationFrame(self.components, params.frame)
+        self.components = self._frame.components
         self.obs_dim = sum(c.size for c in self.components)
         self._cos, self._sin = _ray_table(params.n_rays)
         self._allocate(0)
@@ -306,8 +304,7 @@ class Lidar(Sensor):
             self.sector_points,
             np.inf if p.waypoint_range is None else float(p.waypoint_range),
         )
-        if p.frame == "heading":
-            rotate_into_heading(out, self.layout["rotation"].start, self._pairs)
+        self._frame.apply(out)
 
     def _scan(
         self, world, columns, layout, state, full, scan, max_radius=None, packed=None
