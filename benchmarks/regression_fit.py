@@ -1,9 +1,10 @@
 """How long DAgger's regression takes per rollout, and how much of it is normalization.
 
 ``python benchmarks/regression_fit.py [--frames 1 4] [--bins 0 31] [--updates 32]
-[overrides]`` builds the env of ``+experiment=generalize`` (with the overrides after it)
-for each frame count (``env.obs_frames``, 5 steps apart) and action head (``--bins``: 0
-the Gaussian, else ``algo.action_bins``), fills a regression buffer with 200k random
+[--net 128 128] [overrides]`` builds the env of ``+experiment=generalize`` (with the
+overrides after it) for each frame count (``env.obs_frames``, 5 steps apart) and action
+head (``--bins``: 0 the Gaussian, else ``algo.action_bins``), with the actor's hidden
+layers ``--net``, fills a regression buffer with 200k random
 observations and labels, and prints, on one torch thread:
 
 - the time to normalize one minibatch with VecNormalize's float64 ``normalize_obs``
@@ -24,7 +25,7 @@ import time
 import numpy as np
 
 
-def time_fit(frames: int, bins: int, updates: int, overrides: list[str]) -> None:
+def time_fit(frames: int, bins: int, updates: int, net: list[int], overrides: list[str]) -> None:
     """Print the normalization, fit and action times for ``frames`` frames and ``bins``
     bins (0: the Gaussian head)."""
     import torch
@@ -44,7 +45,7 @@ def time_fit(frames: int, bins: int, updates: int, overrides: list[str]) -> None
     norm = VecNormalize(env)
     dim = env.observation_space.shape[0]
     policy, head = ("MlpPolicy", {}) if bins == 0 else (BinnedPolicy, {"bins": bins})
-    model = PPO(policy, norm, policy_kwargs={"net_arch": [128, 128], **head}, device="cpu")
+    model = PPO(policy, norm, policy_kwargs={"net_arch": net, **head}, device="cpu")
     rng = np.random.default_rng(0)
     fit = Regression(model.policy, ImitationParams(teacher="planner", buffer=n), norm, rng)
     fit.samples.add(
@@ -61,7 +62,7 @@ def time_fit(frames: int, bins: int, updates: int, overrides: list[str]) -> None
         normalize(torch.as_tensor(batch))
 
     what = "Gaussian" if bins == 0 else f"{bins} bins"
-    print(f"{frames} frame(s), {dim} inputs, {what}, minibatch {fit.batch_size}:")
+    print(f"{frames} frame(s), {dim} inputs, {what}, hidden {net}, minibatch {fit.batch_size}:")
     for name, fn in (("VecNormalize float64", float64), ("torch float32", float32)):
         fn()
         start = time.perf_counter()
@@ -86,12 +87,13 @@ def main() -> None:
     parser.add_argument("--frames", type=int, nargs="+", default=[1, 4])
     parser.add_argument("--bins", type=int, nargs="+", default=[0])
     parser.add_argument("--updates", type=int, default=32)
+    parser.add_argument("--net", type=int, nargs="+", default=[128, 128])
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
     torch.set_num_threads(1)
     for frames in args.frames:
         for bins in args.bins:
-            time_fit(frames, bins, args.updates, args.overrides)
+            time_fit(frames, bins, args.updates, args.net, args.overrides)
 
 
 if __name__ == "__main__":

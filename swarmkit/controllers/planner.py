@@ -28,6 +28,9 @@ the world's obstacles at its flight height, rasterized column by column for colu
 worlds and read from the world's distances (its ESDF) otherwise, once for fixed maps and
 at each episode start for maps drawn per world.
 
+Each agent keeps its yaw (``yaw="hold"``) or is turned toward the velocity it plans
+(``yaw="velocity"``).
+
 It reads the state of every agent, the obstacles and every agent's waypoint, informed
 or not: it sees more than any agent's sensors, a reference and a teacher for
 imitation (``train.imitation.teacher=planner``), not an onboard swarm method.
@@ -65,6 +68,8 @@ MISS_COST = 500.0
 # Largest obstacle gap (m) the clearance grid of a column world holds: the rules compare
 # gaps only with margins well below it.
 CLEARANCE_CAP = 2.0
+# What the planner steers each agent's yaw to (Params.yaw).
+YAW_MODES = ("hold", "velocity")
 
 
 @CONTROLLERS.register("planner")
@@ -109,8 +114,14 @@ class PlannerController(Controller):
         # about horizon x cruise_speed: a teacher that decides from what lies near, as
         # an agent's LiDAR sees it, rather than from the whole map
         field_obstacles: bool = True
+        # The heading each agent is steered to: "hold" keeps its yaw, "velocity" turns
+        # it toward the horizontal velocity it plans (its yaw kept while that is under
+        # yaw_speed), so that its body and heading frames look where it flies
+        yaw: str = "hold"
+        yaw_speed: float = 0.3  # m/s, planned speed under which "velocity" holds the yaw
 
         def __post_init__(self) -> None:
+            require(self.yaw in YAW_MODES, "yaw", self.yaw, f"expected one of {YAW_MODES}")
             for name in (
                 "cruise_speed",
                 "horizon",
@@ -122,6 +133,7 @@ class PlannerController(Controller):
                 "preferred_clearance",
                 "goal_radius",
                 "hold_radius",
+                "yaw_speed",
             ):
                 value = getattr(self, name)
                 require(value > 0, name, value, "must be positive")
@@ -240,6 +252,9 @@ class PlannerController(Controller):
         )  # fmt: skip
         q = state[..., 6:10]
         yaw = yaw_of(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
+        if p.yaw == "velocity":
+            vx, vy = self.chosen[..., 0], self.chosen[..., 1]
+            yaw = np.where(np.hypot(vx, vy) >= p.yaw_speed, np.arctan2(vy, vx), yaw)
         return to_action(env, self._acc, yaw)
 
 

@@ -112,6 +112,39 @@ def test_a_bad_parameter_is_refused_at_construction_with_its_name():
         CONTROLLERS.build("planner", {"headings": 2}, "controller", env=env)
     with pytest.raises(ConfigError, match="obstacle_margin"):
         CONTROLLERS.build("planner", {"obstacle_margin": -0.1}, "controller", env=env)
+    with pytest.raises(ConfigError, match=r"yaw.*expected one of \('hold', 'velocity'\)"):
+        CONTROLLERS.build("planner", {"yaw": "waypoint"}, "controller", env=env)
+
+
+def _bearing_errors(yaw_mode: str) -> np.ndarray:
+    """|bearing of the velocity - yaw| (rad) of every agent faster than 0.8 m/s, steps 50
+    to 300 of the planner's flight through 4 dense layouts."""
+    from swarmkit.core.dynamics import yaw_of
+
+    env = swarmkit.make_env([*DENSE, "env.n_worlds=4"])
+    planner = CONTROLLERS.build("planner", {"yaw": yaw_mode}, "controller", env=env)
+    obs, errors = env.reset(), []
+    for step in range(300):
+        obs, _, _ = env.step_arrays(np.clip(planner.act(obs), -1.0, 1.0))
+        s = env.state
+        bearing = np.arctan2(s[..., 4], s[..., 3])
+        yaw = yaw_of(s[..., 6], s[..., 7], s[..., 8], s[..., 9])
+        fast = np.hypot(s[..., 3], s[..., 4]) > 0.8
+        if step >= 50:
+            errors.append(np.abs(np.angle(np.exp(1j * (bearing - yaw))))[fast])
+    return np.concatenate(errors)
+
+
+def test_yaw_velocity_turns_each_agent_toward_where_it_flies():
+    # Holding its yaw, an agent flies a random track's later segments and its detours
+    # sideways. Measured over about 3400 agent-steps each: held, median 6.7 deg, 90th
+    # percentile 16.1 deg, 99th 42.1 deg; steered to its planned velocity, 1.7, 5.6 and
+    # 12.1 deg.
+    held, turned = np.degrees(_bearing_errors("hold")), np.degrees(_bearing_errors("velocity"))
+    assert len(held) > 3000 and len(turned) > 3000
+    assert np.median(turned) < 0.5 * np.median(held)
+    assert np.quantile(turned, 0.9) < 8.0 < np.quantile(held, 0.9)
+    assert np.quantile(turned, 0.99) < 20.0 < np.quantile(held, 0.99)
 
 
 def test_asked_every_fourth_step_the_planner_acts_as_when_asked_at_each():
