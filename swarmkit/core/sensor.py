@@ -29,6 +29,10 @@ class Component(NamedTuple):
     # ("body->world", "body->heading") or "-" (scalars, e.g. ranges)
     frame: str
     unit: str
+    # Entries of each relative vector the block holds, one after another: 3 (x, y, z) or
+    # 2 (x, y); 0 for a block of none (ranges, a rotation, an absolute position). A
+    # frame other than the world's turns these vectors and leaves the rest as they are.
+    vector: int = 0
 
 
 class Sensor:

@@ -112,7 +112,7 @@ def neighbour_velocities(observed: bool, k_neighbours: int) -> tuple[Component, 
     """The block of v_j - v_i of the listed others, when the sensor observes them."""
     if not observed:
         return ()
-    return (Component("neighbour_velocities", 3 * k_neighbours, "world", "m/s"),)
+    return (Component("neighbour_velocities", 3 * k_neighbours, "world", "m/s", vector=3),)
 
 
 def neighbour_count(n_neighbours: int | None, n_agents: int) -> int:
@@ -129,12 +129,12 @@ class ObservationFrame:
     """The frame a sensor's observation is written in, and the pass that puts it there.
 
     Built from the sensor's world-frame ``components`` and its ``frame`` param:
-    ``components`` is what the observation holds in that frame (relative world-frame
-    blocks relabelled ``heading``, the rotation ``body->heading``), and :meth:`apply`
-    turns a filled observation from the world frame into it (nothing in the world
-    frame). Rotated: the (x, y) of each 3-vector of a relative world-frame block and of
-    each point of a 2-D one (``sector_points``, ``columns``); an absolute ``position``
-    stays in the world frame.
+    ``components`` is what the observation holds in that frame (the blocks of relative
+    world-frame vectors relabelled ``heading``, the ``rotation`` block ``body->heading``),
+    and :meth:`apply` turns a filled observation from the world frame into it (nothing
+    in the world frame). Turned: the (x, y) of each vector of a block with
+    ``Component.vector`` 2 or 3; the rest (ranges, an absolute position) stays as it is.
+    The yaw comes from the block named ``rotation``, which a heading frame needs.
     """
 
     def __init__(self, components: tuple[Component, ...], frame: str) -> None:
@@ -143,16 +143,23 @@ class ObservationFrame:
         for c in components:
             if c.name == "rotation":
                 rot = start
-            elif c.frame == "world" and c.name != "position":
-                step = 2 if c.name in ("sector_points", "columns") else 3
-                offsets.extend(range(start, start + c.size, step))
+            elif c.vector:
+                if c.frame != "world" or c.vector not in (2, 3) or c.size % c.vector:
+                    raise ValueError(
+                        f"observation block {c.name!r}: vectors of {c.vector} entries in "
+                        f"{c.size} entries, frame {c.frame!r}; a turned block holds whole "
+                        f"world-frame vectors of 2 or 3 entries"
+                    )
+                offsets.extend(range(start, start + c.size, c.vector))
             start += c.size
         self.rotation, self.pairs = rot, np.asarray(offsets, dtype=np.int64)
         self.components = components
         if frame != "world":
+            if rot < 0:
+                raise ValueError("a heading frame reads the yaw from a 'rotation' block")
             relabel = {"world": "heading", "body->world": "body->heading"}
             self.components = tuple(
-                c if c.name == "position" else c._replace(frame=relabel.get(c.frame, c.frame))
+                c._replace(frame=relabel[c.frame]) if c.vector or c.name == "rotation" else c
                 for c in components
             )
 

@@ -88,12 +88,12 @@ class FullState(Sensor):
         m = params.n_columns
         self.components = (
             Component("position", 3, "world", "m"),
-            Component("velocity", 3, "world", "m/s"),
+            Component("velocity", 3, "world", "m/s", vector=3),
             Component("rotation", 9, "body->world", "-"),  # R(q), row-major
-            Component("waypoint", 3, "world", "m"),  # p_wp - p, zeros when uninformed
-            Component("neighbours", 3 * self.k_neighbours, "world", "m"),  # p_j - p
+            Component("waypoint", 3, "world", "m", vector=3),  # p_wp - p, 0 when uninformed
+            Component("neighbours", 3 * self.k_neighbours, "world", "m", vector=3),  # p_j - p
             *neighbour_velocities(params.neighbour_velocity, self.k_neighbours),
-            Component("columns", 2 * m, "world", "m"),  # column centre xy - p xy
+            Component("columns", 2 * m, "world", "m", vector=2),  # column centre xy - p xy
         )
         self._frame = ObservationFrame(self.components, params.frame)
         self.components = self._frame.components

@@ -179,16 +179,16 @@ class Lidar(Sensor):
         self.k_neighbours = neighbour_count(params.n_neighbours, self.n_agents)
         m = params.n_sectors
         self.components = (
-            Component("velocity", 3, "world", "m/s"),
+            Component("velocity", 3, "world", "m/s", vector=3),
             Component("rotation", 9, "body->world", "-"),  # R(q), row-major
-            Component("waypoint", 3, "world", "m"),  # p_wp - p, zeros when uninformed
-            Component("neighbours", 3 * self.k_neighbours, "world", "m"),  # p_j - p
+            Component("waypoint", 3, "world", "m", vector=3),  # p_wp - p, 0 when uninformed
+            Component("neighbours", 3 * self.k_neighbours, "world", "m", vector=3),  # p_j - p
             *neighbour_velocities(params.neighbour_velocity, self.k_neighbours),
             # The closest return per sector, sectors in body-fixed order: its range, or its
             # point (x, y of each sector in turn).
             Component("sectors", m, "-", "m")
             if params.sector_obs == "range"
-            else Component("sector_points", 2 * m, "world", "m"),
+            else Component("sector_points", 2 * m, "world", "m", vector=2),
         )
         self._frame = ObservationFrame(self.components, params.frame)
         self.components = self._frame.components
