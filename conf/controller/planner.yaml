@@ -28,5 +28,5 @@ disk_inset: 0.5            # m, the diameter (and the crossing the field allows)
 hold_distance: 3.0         # m past the last waypoint where agents that are through wait
 hold_radius: 1.5           # m, radius of the waiting region
 field_obstacles: true      # false: the cost-to-go ignores the obstacles, only the rollouts (about horizon x cruise_speed ahead) meet them
-yaw: hold                  # hold: keep each agent's yaw; velocity: turn it toward the velocity it plans
-yaw_speed: 0.3             # m/s, planned speed below which "velocity" keeps the yaw
+yaw: hold                  # hold: keep each agent's yaw; velocity: turn it toward its own horizontal velocity
+yaw_speed: 0.3             # m/s, speed below which "velocity" keeps the yaw

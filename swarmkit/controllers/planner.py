@@ -28,7 +28,7 @@ the world's obstacles at its flight height, rasterized column by column for colu
 worlds and read from the world's distances (its ESDF) otherwise, once for fixed maps and
 at each episode start for maps drawn per world.
 
-Each agent keeps its yaw (``yaw="hold"``) or is turned toward the velocity it plans
+Each agent keeps its yaw (``yaw="hold"``) or is turned toward its own velocity
 (``yaw="velocity"``).
 
 It reads the state of every agent, the obstacles and every agent's waypoint, informed
@@ -115,10 +115,11 @@ class PlannerController(Controller):
         # an agent's LiDAR sees it, rather than from the whole map
         field_obstacles: bool = True
         # The heading each agent is steered to: "hold" keeps its yaw, "velocity" turns
-        # it toward the horizontal velocity it plans (its yaw kept while that is under
-        # yaw_speed), so that its body and heading frames look where it flies
+        # it toward its own horizontal velocity (its yaw kept while that is under
+        # yaw_speed), so that its body and heading frames look where it flies. The
+        # velocity is what the agent observes, so its yaw rate is learnable from that.
         yaw: str = "hold"
-        yaw_speed: float = 0.3  # m/s, planned speed under which "velocity" holds the yaw
+        yaw_speed: float = 0.3  # m/s, speed under which "velocity" holds the yaw
 
         def __post_init__(self) -> None:
             require(self.yaw in YAW_MODES, "yaw", self.yaw, f"expected one of {YAW_MODES}")
@@ -253,7 +254,7 @@ class PlannerController(Controller):
         q = state[..., 6:10]
         yaw = yaw_of(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
         if p.yaw == "velocity":
-            vx, vy = self.chosen[..., 0], self.chosen[..., 1]
+            vx, vy = state[..., 3], state[..., 4]
             yaw = np.where(np.hypot(vx, vy) >= p.yaw_speed, np.arctan2(vy, vx), yaw)
         return to_action(env, self._acc, yaw)
 

@@ -138,8 +138,7 @@ def _bearing_errors(yaw_mode: str) -> np.ndarray:
 def test_yaw_velocity_turns_each_agent_toward_where_it_flies():
     # Holding its yaw, an agent flies a random track's later segments and its detours
     # sideways. Measured over about 3400 agent-steps each: held, median 6.7 deg, 90th
-    # percentile 16.1 deg, 99th 42.1 deg; steered to its planned velocity, 1.7, 5.6 and
-    # 12.1 deg.
+    # percentile 16.1 deg, 99th 42.1 deg; steered to its velocity, 0.9, 3.2 and 7.3 deg.
     held, turned = np.degrees(_bearing_errors("hold")), np.degrees(_bearing_errors("velocity"))
     assert len(held) > 3000 and len(turned) > 3000
     assert np.median(turned) < 0.5 * np.median(held)
