@@ -370,6 +370,7 @@ def interface(
             "size": c.size,
             "frame": c.frame,
             "unit": c.unit,
+            "vector": c.vector,
         }
         for c in sensor.components
     ]

@@ -119,15 +119,15 @@ def test_the_file_holds_the_graph_and_describes_its_interface(run_dir, exported)
     assert info["format"] == "swarmkit-policy/1"
     assert info["swarmkit_version"] == swarmkit.__version__ == model.producer_version
     blocks = [
-        (b["name"], b["start"], b["stop"], b["frame"], b["unit"])
+        (b["name"], b["start"], b["stop"], b["frame"], b["unit"], b["vector"])
         for b in info["observation"]["blocks"]
     ]
     assert blocks == [
-        ("velocity", 0, 3, "world", "m/s"),
-        ("rotation", 3, 12, "body->world", "-"),
-        ("waypoint", 12, 15, "world", "m"),
-        ("neighbours", 15, 18, "world", "m"),
-        ("sectors", 18, 24, "-", "m"),
+        ("velocity", 0, 3, "world", "m/s", 3),
+        ("rotation", 3, 12, "body->world", "-", 0),
+        ("waypoint", 12, 15, "world", "m", 3),
+        ("neighbours", 15, 18, "world", "m", 3),
+        ("sectors", 18, 24, "-", "m", 0),
     ]
     assert set(info["observation"]["frames"]) == {"world", "body->world", "-"}
     history = info["observation"]["history"]
