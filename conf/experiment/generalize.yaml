@@ -44,6 +44,11 @@ train:
   # and 53% at selection).
   imitation:
     teacher: planner
+    # The teacher turns each agent toward its velocity, so that the heading frame looks
+    # where the swarm flies on every segment: 93% on the held-out layouts against 88%
+    # for the same seed with the yaw held (docs/results.md)
+    teacher_params:
+      yaw: velocity
     steps: 60000000
     updates: 32
     buffer: 4000000

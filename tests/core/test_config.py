@@ -107,10 +107,16 @@ def test_the_thesis_experiments_set_each_tracks_budget_and_margin(experiment, tr
 
 
 def test_a_training_mapping_takes_fields_its_experiment_did_not_list():
-    # generalize sets six of train.imitation's fields; the others merge in beside them,
+    # generalize sets seven of train.imitation's fields; the others merge in beside them,
     # by key or in a mapping, and null still turns the phase off.
     cfg = swarmkit.compose(["+experiment=generalize", "train.imitation.action_noise=0.1"])
     assert cfg.train.imitation.action_noise == 0.1 and cfg.train.imitation.updates == 32
+    # The teacher's parameters too: a mapping adds to the experiment's yaw, a key replaces it.
+    teacher = ["+experiment=generalize", "train.imitation.teacher_params={cruise_speed:2.0}"]
+    params = swarmkit.compose(teacher).train.imitation.teacher_params
+    assert dict(params) == {"yaw": "velocity", "cruise_speed": 2.0}
+    teacher = ["+experiment=generalize", "train.imitation.teacher_params.yaw=hold"]
+    assert dict(swarmkit.compose(teacher).train.imitation.teacher_params) == {"yaw": "hold"}
     cfg = swarmkit.compose(
         ["+experiment=generalize", "train.imitation={steps:1000,learning_rate:0.01}"]
     )
