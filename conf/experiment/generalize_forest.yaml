@@ -49,6 +49,10 @@ train:
   # then labelling every fourth step (as `generalize`).
   imitation:
     teacher: planner  # 99% of these episodes (boids 91%)
+    # Each agent turned toward its velocity, as in generalize: 9 of 10 forest tracks at
+    # 95% or more (track 6 at 94%) against 8 with the yaw held (docs/results.md)
+    teacher_params:
+      yaw: velocity
     steps: 60000000
     updates: 32
     buffer: 4000000
