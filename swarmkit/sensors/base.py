@@ -159,7 +159,9 @@ class ObservationFrame:
                 raise ValueError("a heading frame reads the yaw from a 'rotation' block")
             relabel = {"world": "heading", "body->world": "body->heading"}
             self.components = tuple(
-                c._replace(frame=relabel[c.frame]) if c.vector or c.name == "rotation" else c
+                c._replace(frame=relabel.get(c.frame, c.frame))
+                if c.vector or c.name == "rotation"
+                else c
                 for c in components
             )
 
