@@ -39,6 +39,7 @@ the actor.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -234,6 +235,62 @@ def flown_actions(
     return actions.astype(np.float32)
 
 
+# Side swarms' seeds: the run's seed + this + 1000 * their index, apart from the
+# evaluations' and the selection's (swarmkit.apps.selection).
+SWARM_SEED_OFFSET = 30_000
+
+
+class SideSwarm:
+    """Worlds of another swarm size beside the training env (``train.imitation.swarms``).
+
+    The training env's worlds all hold ``env.n_agents`` agents; a policy taught there
+    alone meets no crowd of 8 or 16. A side swarm is a simulation of the same config with
+    its own ``n_agents`` and ``n_worlds``, stepped with the training env through the
+    imitation phase: DAgger's mix (the teacher flies a world with the same share), its own
+    teacher (a controller on this simulation) labelling its observations into the same
+    buffer. Its observations are normalized by the training env's statistics and do not
+    move them; its steps are not counted in the training's. Episodes end and restart in
+    it as in the training env.
+    """
+
+    def __init__(self, env: Any, teacher: Any, seed: int) -> None:
+        self.env, self.teacher = env, teacher
+        self.name = f"{env.n_agents}_agents"
+        env.seed(seed)
+        self.obs = env.reset()
+        self.by_teacher = np.zeros(env.num_envs, dtype=bool)
+        self.flies = False
+
+    def start_rollout(self, share: float, rng: np.random.Generator) -> None:
+        """Draw which worlds the teacher flies this rollout, each with probability ``share``."""
+        self.by_teacher = np.repeat(rng.random(self.env.n_worlds) < share, self.env.n_agents)
+        self.flies = bool(self.by_teacher.any())
+
+    def step(
+        self,
+        predict: Any,
+        label: bool,
+        samples: Samples,
+        noise: float,
+        rng: np.random.Generator,
+    ) -> float | None:
+        """One step: the policy's actions by ``predict(raw obs)``, the teacher's labels into
+        ``samples`` when ``label`` (or while it flies a world); the mean disagreement of
+        the two when labelled, else None."""
+        own = predict(self.obs)
+        error = None
+        if label or self.flies:
+            labels = np.clip(self.teacher.act(self.obs), -1.0, 1.0)
+            errors = np.mean((own - labels) ** 2, axis=1)
+            samples.add(self.obs, labels, errors)
+            error = float(errors.mean())
+        else:
+            labels = own
+        actions = flown_actions(labels, own, self.by_teacher, noise, rng)
+        self.obs = self.env.step(actions)[0]
+        return error
+
+
 def imitate(
     model: Any,
     params: ImitationParams,
@@ -241,12 +298,14 @@ def imitate(
     n_steps: int,
     callback: Any,
     seed: int,
+    swarms: Sequence[SideSwarm] = (),
 ) -> bool:
     """Run the imitation phase on ``model`` (set up by ``model._setup_learn``).
 
     ``teacher`` is :func:`build_teacher`'s controller on the training env, ``callback``
-    the training's callback list, already started. Returns False when a callback stopped
-    training (the wall-clock limit, ``stop_success``).
+    the training's callback list, already started, ``swarms`` the side swarms flown
+    beside it. Returns False when a callback stopped training (the wall-clock limit,
+    ``stop_success``).
     """
     from swarmkit.apps.callbacks import swarm_env
 
@@ -260,16 +319,32 @@ def imitate(
     obs = model._last_obs
     dones = np.zeros(env.num_envs, dtype=bool)
     regression = Regression(policy, params, venv if normalizes else None, rng)
+
+    def predict_raw(raw_obs: np.ndarray) -> np.ndarray:
+        # A side swarm's observations, seen through the training env's statistics.
+        seen = venv.normalize_obs(raw_obs) if normalizes else raw_obs
+        return model.predict(seen, deterministic=True)[0]
+
     step = 0
     disagreement: list[float] = []
+    side_disagreement: dict[str, list[float]] = {swarm.name: [] for swarm in swarms}
     while model.num_timesteps < params.steps:
         share = params.teacher_share(model.num_timesteps)
         by_teacher = np.repeat(rng.random(W) < share, A)
         flies = bool(by_teacher.any())
+        for swarm in swarms:
+            swarm.start_rollout(share, rng)
         callback.on_rollout_start()
         for _ in range(n_steps):
+            label = step % params.label_every == 0
+            for swarm in swarms:
+                error = swarm.step(
+                    predict_raw, label, regression.samples, params.action_noise, rng
+                )
+                if error is not None:
+                    side_disagreement[swarm.name].append(error)
             own = model.predict(obs, deterministic=True)[0]
-            if flies or step % params.label_every == 0:
+            if flies or label:
                 labels = np.clip(teacher.act(raw), -1.0, 1.0)
                 errors = np.mean((own - labels) ** 2, axis=1)
                 regression.samples.add(raw, labels, errors)
@@ -296,6 +371,10 @@ def imitate(
         if disagreement:
             model.logger.record("imitation/disagreement", float(np.mean(disagreement)))
         disagreement.clear()
+        for name, errors in side_disagreement.items():
+            if errors:
+                model.logger.record(f"imitation/disagreement_{name}", float(np.mean(errors)))
+            errors.clear()
         model.logger.dump(step=model.num_timesteps)
     # PPO's first rollout goes on from here.
     model._last_obs = obs

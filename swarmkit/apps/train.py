@@ -93,6 +93,19 @@ class CurriculumParams:
 
 
 @dataclass
+class SwarmParams:
+    """One entry of ``train.imitation.swarms``: worlds of another swarm size, flown beside
+    the training env in the imitation phase (:class:`swarmkit.apps.imitation.SideSwarm`)."""
+
+    n_agents: int  # agents per world
+    n_worlds: int = 8  # worlds simulated in parallel
+
+    def __post_init__(self) -> None:
+        require(self.n_agents >= 1, "n_agents", self.n_agents, "must be at least 1")
+        require(self.n_worlds >= 1, "n_worlds", self.n_worlds, "must be at least 1")
+
+
+@dataclass
 class ImitationParams:
     """``train.imitation``: the teacher and the phase's budget."""
 
@@ -127,6 +140,10 @@ class ImitationParams:
     # The regression's loss on each action entry: mse (squared error: the labels' mean
     # given the observation) or l1 (absolute error: their median).
     loss: str = "mse"
+    # Worlds of other swarm sizes that the policy flies and the teacher labels beside the
+    # training env, in the imitation phase only (their steps are not counted in
+    # train.total_timesteps): the policy learns crowds it would otherwise never meet.
+    swarms: list[SwarmParams] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         require(self.steps >= 0, "steps", self.steps, "must be >= 0 (0: no phase)")
@@ -314,6 +331,35 @@ def _ppo_kwargs(algo: AlgoParams, n_envs: int) -> dict[str, Any]:
         device=algo.device,
         policy_kwargs=policy_kwargs,
     )
+
+
+def side_swarms(
+    params: ImitationParams, plain: dict[str, Any], shape: tuple[int, ...]
+) -> list[Any]:
+    """The side swarms of ``train.imitation.swarms``: the training config with each entry's
+    ``n_agents`` and ``n_worlds``, seeded apart from the training env, each with its own
+    teacher. ``shape`` is the training env's observation shape, which theirs must match."""
+    from swarmkit.apps.imitation import SWARM_SEED_OFFSET, SideSwarm, build_teacher
+    from swarmkit.core.env import SwarmVecEnv
+
+    swarms = []
+    for i, swarm in enumerate(params.swarms):
+        seed = int(plain.get("seed", 0)) + SWARM_SEED_OFFSET + 1000 * i
+        env_cfg = {**plain.get("env", {}), "n_agents": swarm.n_agents, "n_worlds": swarm.n_worlds}
+        where = f"train.imitation.swarms[{i}]"
+        try:
+            env = SwarmVecEnv({**plain, "env": env_cfg, "seed": seed})
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        if env.observation_space.shape != shape:
+            raise ConfigError(
+                f"{where}: {swarm.n_agents} agents observe {env.observation_space.shape[0]} "
+                f"values, the training env's {plain.get('env', {}).get('n_agents', 4)} observe "
+                f"{shape[0]}; one policy flies both only with observations of one size: "
+                f"set sensor.n_neighbours to a count both swarms have"
+            )
+        swarms.append(SideSwarm(env, build_teacher(params, env), seed))
+    return swarms
 
 
 def with_margin(plain: dict[str, Any], margin: float) -> dict[str, Any]:
@@ -522,6 +568,16 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         from swarmkit.apps.imitation import build_teacher
 
         teacher = build_teacher(imitation, env)  # a wrong teacher fails before any step
+        # and so does a side swarm the config cannot build
+        swarms = (
+            side_swarms(
+                imitation,
+                with_margin(plain, max(start_margin, final_margin)),
+                env.observation_space.shape,
+            )
+            if done_steps < imitation.steps
+            else []
+        )
         callbacks.append(FrozenActor(imitation.steps, imitation.steps + imitation.critic_warmup))
         if imitation.anchor_updates > 0:
             from swarmkit.apps.imitation import TeacherAnchor
@@ -539,7 +595,7 @@ def train(cfg: Any, run_dir: Path, resume: bool = False) -> Path:
         )
         callback.on_training_start(locals(), globals())
         seed = int(plain.get("seed", 0))
-        go_on = imitate(model, imitation, teacher, algo.n_steps, callback, seed)
+        go_on = imitate(model, imitation, teacher, algo.n_steps, callback, seed, swarms)
         if go_on:
             # The policy as imitation left it, beside what PPO makes of it.
             imitated = run_dir / "imitated"

@@ -365,6 +365,61 @@ def test_a_stateless_teacher_labels_every_few_steps_once_it_flies_no_world(tmp_p
     assert rates == pytest.approx([7.75e-4, 5.5e-4, 3.25e-4, 1e-4], rel=1e-6)
 
 
+def test_side_swarms_of_other_sizes_are_flown_and_labelled_beside_the_training_env(tmp_path):
+    # The run above, each agent observing its nearest other, with a side swarm of 2
+    # worlds of 5 agents: at each of the 32
+    # labelled steps the buffer takes 16 + 10 samples, 208 a rollout; the side swarm's
+    # steps are not counted (the phase still ends at 2048 steps, after 4 rollouts).
+    out = swarmkit(
+        "train", *(a for a in TINY if not a.startswith("train.total_timesteps")),
+        "train.total_timesteps=2048", "sensor.n_neighbours=1",
+        "train.imitation={teacher:planner,steps:2048,label_every:4,teacher_share_span:0,"
+        "batch_size:256,buffer:4096,updates:2,swarms:[{n_agents:5,n_worlds:2}]}",
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(next((_run_dir(out) / "tb").iterdir())))
+    acc.Reload()
+    assert [e.value for e in acc.Scalars("imitation/samples")] == [208.0, 416.0, 624.0, 832.0]
+    # The policy's disagreement with the teacher in the side swarm, one per rollout.
+    side = [e.value for e in acc.Scalars("imitation/disagreement_5_agents")]
+    assert len(side) == 4 and all(v > 0 for v in side), side
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agents:0}]}",
+            "train.imitation.swarms[0].n_agents=0: must be at least 1",
+        ),
+        (
+            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agent:8}]}",
+            "train.imitation.swarms[0].n_agent: unknown parameter; allowed: n_agents, n_worlds",
+        ),
+        (
+            # Each agent observes all others (3 values each): 2 more with 4 agents than 2.
+            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agents:4}]}",
+            "train.imitation.swarms[0]: 4 agents observe 30 values, the training env's 2 "
+            "observe 24; one policy flies both only with observations of one size: set "
+            "sensor.n_neighbours",
+        ),
+        (
+            # The training env's uninformed agent 1 is not in a swarm of one.
+            "env.uninformed=[1] sensor.n_neighbours=1 train.imitation={teacher:planner,steps:1024,"
+            "swarms:[{n_agents:1,n_worlds:2}]}",
+            "train.imitation.swarms[0]: env.uninformed=[1]: agent indices must lie in 0..0",
+        ),
+    ],
+)
+def test_a_bad_side_swarm_is_refused_in_one_line(tmp_path, override, message):
+    out = swarmkit("train", *TINY, *override.split(" "), cwd=tmp_path)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
 def test_a_policy_of_binned_actions_imitates_its_teacher_and_goes_on_with_ppo(tmp_path):
     """The tiny imitation run with 21 bins per action entry: imitated as closely as the
     Gaussian policy is (under a tenth of the labels' mean square), and PPO's updates
