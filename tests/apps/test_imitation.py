@@ -339,6 +339,14 @@ def test_a_run_stopped_while_imitating_resumes_the_phase_then_ppo(tmp_path):
     assert PPO.load(str(run / "final" / "model.zip")).num_timesteps == 6144
 
 
+def _tensorboard_scalars(out):
+    """A reader of the finished run's TensorBoard scalars: tag -> its values in order."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(next((_run_dir(out) / "tb").iterdir())))
+    acc.Reload()
+    return lambda tag: [e.value for e in acc.Scalars(tag)]
+
 def test_a_stateless_teacher_labels_every_few_steps_once_it_flies_no_world(tmp_path):
     # 2048 agent-steps of 16 agents: 128 env steps. With no world flown by the teacher
     # (share span 0) and label_every 4, the planner labels steps 0, 4, ..., 124: 32 of
@@ -352,16 +360,13 @@ def test_a_stateless_teacher_labels_every_few_steps_once_it_flies_no_world(tmp_p
         cwd=tmp_path,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-    acc = EventAccumulator(str(next((_run_dir(out) / "tb").iterdir())))
-    acc.Reload()
-    samples = [e.value for e in acc.Scalars("imitation/samples")]
+    scalars = _tensorboard_scalars(out)
+    samples = scalars("imitation/samples")
     # One dump per rollout of 32 steps, 8 labelled: 128, 256, 384, 512.
     assert samples == [128.0, 256.0, 384.0, 512.0]
     # Each rollout's fit at the step size of the steps done by then, 512 to 2048 of 2048:
     # 1e-3 - 9e-4 * (0.25, 0.5, 0.75, 1).
-    rates = [e.value for e in acc.Scalars("imitation/learning_rate")]
+    rates = scalars("imitation/learning_rate")
     assert rates == pytest.approx([7.75e-4, 5.5e-4, 3.25e-4, 1e-4], rel=1e-6)
 
 
@@ -378,13 +383,10 @@ def test_side_swarms_of_other_sizes_are_flown_and_labelled_beside_the_training_e
         cwd=tmp_path,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-    acc = EventAccumulator(str(next((_run_dir(out) / "tb").iterdir())))
-    acc.Reload()
-    assert [e.value for e in acc.Scalars("imitation/samples")] == [208.0, 416.0, 624.0, 832.0]
+    scalars = _tensorboard_scalars(out)
+    assert scalars("imitation/samples") == [208.0, 416.0, 624.0, 832.0]
     # The policy's disagreement with the teacher in the side swarm, one per rollout.
-    side = [e.value for e in acc.Scalars("imitation/disagreement_5_agents")]
+    side = scalars("imitation/disagreement_5_agents")
     assert len(side) == 4 and all(v > 0 for v in side), side
 
 
