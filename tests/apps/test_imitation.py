@@ -309,6 +309,27 @@ def test_the_anchor_keeps_ppo_near_the_teacher(tmp_path):
             "algo.action_bins=21 train.imitation={teacher:waypoint,steps:1024,loss:l1}",
             "train.imitation.loss=l1: a policy of binned actions (algo.action_bins=21) fits",
         ),
+        (
+            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agents:0}]}",
+            "train.imitation.swarms[0].n_agents=0: must be at least 1",
+        ),
+        (
+            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agent:8}]}",
+            "train.imitation.swarms[0].n_agent: unknown parameter; allowed: n_agents, n_worlds",
+        ),
+        (
+            # Each agent observes all others (3 values each): 2 more with 4 agents than 2.
+            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agents:4}]}",
+            "train.imitation.swarms[0]: 4 agents observe 30 values, the training env's 2 "
+            "observe 24; one policy flies both only with observations of one size: set "
+            "sensor.n_neighbours",
+        ),
+        (
+            # The training env's uninformed agent 1 is not in a swarm of one.
+            "env.uninformed=[1] sensor.n_neighbours=1 train.imitation={teacher:planner,steps:1024,"
+            "swarms:[{n_agents:1,n_worlds:2}]}",
+            "train.imitation.swarms[0]: env.uninformed=[1]: agent indices must lie in 0..0",
+        ),
     ],
 )
 def test_a_bad_imitation_is_refused_in_one_line(tmp_path, override, message):
@@ -388,38 +409,6 @@ def test_side_swarms_of_other_sizes_are_flown_and_labelled_beside_the_training_e
     # The policy's disagreement with the teacher in the side swarm, one per rollout.
     side = scalars("imitation/disagreement_5_agents")
     assert len(side) == 4 and all(v > 0 for v in side), side
-
-
-@pytest.mark.parametrize(
-    ("override", "message"),
-    [
-        (
-            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agents:0}]}",
-            "train.imitation.swarms[0].n_agents=0: must be at least 1",
-        ),
-        (
-            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agent:8}]}",
-            "train.imitation.swarms[0].n_agent: unknown parameter; allowed: n_agents, n_worlds",
-        ),
-        (
-            # Each agent observes all others (3 values each): 2 more with 4 agents than 2.
-            "train.imitation={teacher:planner,steps:1024,swarms:[{n_agents:4}]}",
-            "train.imitation.swarms[0]: 4 agents observe 30 values, the training env's 2 "
-            "observe 24; one policy flies both only with observations of one size: set "
-            "sensor.n_neighbours",
-        ),
-        (
-            # The training env's uninformed agent 1 is not in a swarm of one.
-            "env.uninformed=[1] sensor.n_neighbours=1 train.imitation={teacher:planner,steps:1024,"
-            "swarms:[{n_agents:1,n_worlds:2}]}",
-            "train.imitation.swarms[0]: env.uninformed=[1]: agent indices must lie in 0..0",
-        ),
-    ],
-)
-def test_a_bad_side_swarm_is_refused_in_one_line(tmp_path, override, message):
-    out = swarmkit("train", *TINY, *override.split(" "), cwd=tmp_path)
-    assert out.returncode == 2, out.stderr[-2000:]
-    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
 
 
 def test_a_policy_of_binned_actions_imitates_its_teacher_and_goes_on_with_ppo(tmp_path):
